@@ -1,0 +1,1 @@
+"""Create base: differential-drive simulation with arenas, and the iRobot Open Interface driver."""

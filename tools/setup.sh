@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Create the virtual environment (once) and build the colcon workspace (incrementally).
+#
+#   tools/setup.sh            # venv if missing, then colcon build of every package
+#   tools/setup.sh PKG ...    # the same, building only the named packages
+#
+# With ROS 2 Jazzy installed and sourced, the venv sees that ROS (--system-site-packages) and
+# gets only tools/requirements.txt; otherwise it also gets the ROS 2 wheels of
+# tools/requirements-ros.txt. Every package is pinned by tools/constraints.txt.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+venv="${WHISKER_VENV:-$root/.venv}"
+python="${PYTHON:-python3}"
+stamp="$venv/.whisker-requirements"
+want="$(cat tools/requirements.txt tools/requirements-ros.txt tools/constraints.txt | sha256sum)"
+want="$want ros=${ROS_DISTRO:-wheels}"
+
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  echo "== creating the virtual environment in $venv"
+  if [ "${ROS_DISTRO:-}" = "jazzy" ]; then
+    "$python" -m venv --system-site-packages "$venv"
+    reqs=(-r tools/requirements.txt)
+  else
+    "$python" -m venv "$venv"
+    reqs=(-r tools/requirements.txt -r tools/requirements-ros.txt)
+  fi
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+    -c tools/constraints.txt "${reqs[@]}"
+  echo "$want" > "$stamp"
+fi
+
+# shellcheck disable=SC1091
+source tools/env.sh
+cmake_args=(-DPython3_EXECUTABLE="$venv/bin/python" -DBUILD_TESTING=OFF)
+if [ "${ROS_DISTRO:-}" != "jazzy" ]; then
+  cmake_args+=(-DCMAKE_PROJECT_INCLUDE="$root/tools/cmake/fix_wheel_include_dirs.cmake")
+fi
+select=()
+if [ "$#" -gt 0 ]; then
+  select=(--packages-select "$@")
+fi
+echo "== colcon build ${*:-(all packages)}"
+colcon --log-base "$root/log" build --base-paths "$root" "${select[@]}" \
+  --event-handlers console_cohesion- summary+ \
+  --cmake-args "${cmake_args[@]}" 2>&1 | grep -v "doesn't contain any 'local_setup" || {
+  echo "colcon build failed: see $root/log/latest_build" >&2; exit 1; }

@@ -1,0 +1,1 @@
+"""Whisker array: strain physics simulation of tapered whiskers, and the real array driver."""
