@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='whisker_slam maintainers',
     maintainer_email='whisker-slam@example.org',
-    description='Whisker array: strain physics simulation of tapered whiskers, and the real array driver.',
+    description=('Whisker array: strain physics simulation of tapered whiskers, and the real '
+                 'array driver.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='whisker_slam maintainers',
     maintainer_email='whisker-slam@example.org',
-    description='The exploration finite state machine of Fox et al. 2012 (FWD_1, HIT_1, FWD_2, HIT_2, ABORT, BACK, TURN).',
+    description=('The exploration finite state machine of Fox et al. 2012 '
+                 '(FWD_1, HIT_1, FWD_2, HIT_2, ABORT, BACK, TURN).'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

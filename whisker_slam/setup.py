@@ -17,7 +17,8 @@ setup(
     zip_safe=True,
     maintainer='whisker_slam maintainers',
     maintainer_email='whisker-slam@example.org',
-    description='Particle-filter tactile SLAM with per-particle occupancy grids, evaluation, recording and visualisation.',
+    description=('Particle-filter tactile SLAM with per-particle occupancy grids, '
+                 'evaluation, recording and visualisation.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -1,1 +1,2 @@
-"""Particle-filter tactile SLAM with per-particle occupancy grids, evaluation, recording and visualisation."""
+"""Tactile SLAM: a particle filter with per-particle occupancy grids, evaluation, recording
+and visualisation."""

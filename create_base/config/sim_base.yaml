@@ -1,0 +1,30 @@
+# Parameters of the simulated Create base (create_base/sim_base_node.py), with the code's defaults.
+# Use: ros2 run create_base sim_base --ros-args --params-file config/sim_base.yaml
+sim_base:
+  ros__parameters:
+    # Arena: a packaged name (paper_1m25 = the paper's 1.25 m arena, open_2m5 = its 2.5 m
+    # simulated arena) or the path of an arena YAML file. Read-only.
+    arena: paper_1m25
+    # Start pose [x m, y m, yaw rad] in the map frame; leave empty to use the arena's.
+    # Read-only.
+    start_pose: []
+    # Odometry scale error per motion segment (straight line or turn), standard deviation as a
+    # fraction of the segment (dimensionless, 0..0.5; the paper: < 5 %, its simulation 2 %).
+    # Live.
+    odom_trans_noise: 0.02
+    odom_rot_noise: 0.02
+    # Seed of the odometry noise generator (-1 = fresh random seed). Read-only.
+    seed: 0
+    # Simulation ticks per simulated second (Hz, 10..2000). Read-only.
+    tick_rate_hz: 200
+    # Simulated seconds per wall-clock second (0.1..50); only with publish_clock. Live.
+    real_time_factor: 1.0
+    # true: this node owns simulated time and publishes /clock (start the other nodes with
+    # use_sim_time: true); false: follow the node's clock. Read-only.
+    publish_clock: true
+    # Stop when /cmd_vel has been silent this long, simulated seconds (s, 0 = never). Live.
+    cmd_vel_timeout_s: 0.5
+    # Frames (REP-105). Read-only.
+    map_frame: map
+    odom_frame: odom
+    base_frame: base_link

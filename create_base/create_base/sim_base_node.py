@@ -1,0 +1,383 @@
+"""sim_base: a simulated iRobot Create in an arena, obeying /cmd_vel and owning simulated time.
+
+Each tick it integrates the last velocity command (create_base.diff_drive), then publishes the
+true pose (/ground_truth/pose, map frame), noisy odometry (/odom, odom -> base_link) and the
+bumper (/bumper, on change and at 10 Hz). With `publish_clock` (the default) the node is the
+clock: a wall-clock timer at tick_rate_hz * real_time_factor advances simulated time by exactly
+1 / tick_rate_hz per tick and publishes /clock; every message carries that simulated time.
+Without it, simulated time is the node's own clock (wall time, or an external /clock with
+use_sim_time).
+"""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from create_base.arena import ArenaError, load_arena
+from create_base.diff_drive import CreateModel, DiffDriveSim, OdometryIntegrator, OdometryNoise
+from create_base.geometry import yaw_to_quaternion
+from whisker_msgs.msg import Bumper
+
+BUMPER_PERIOD_S = 0.1          # the bumper is republished at 10 Hz (sim time) besides changes
+MAX_CATCH_UP_TICKS = 5         # ticks one timer callback may run to make up for a late timer
+MAX_LAG_S = 0.5                # wall-time lag after which the sim stops trying to catch up
+UNUSED_COVARIANCE = 1e6        # variance of the unused 3-D components (z, roll, pitch)
+TWIST_VARIANCE_FLOOR = 1e-6    # (m/s)^2, (rad/s)^2: odometry of a standing robot is not perfect
+
+_NOISE_RANGE = FloatingPointRange(from_value=0.0, to_value=0.5, step=0.0)
+_RTF_RANGE = FloatingPointRange(from_value=0.1, to_value=50.0, step=0.0)
+_TIMEOUT_RANGE = FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)
+
+
+def _sec_nsec(t_ns: int) -> tuple[int, int]:
+    return t_ns // 1_000_000_000, t_ns % 1_000_000_000
+
+
+class SimBaseNode(Node):
+    """Adapter from /cmd_vel and parameters to DiffDriveSim, OdometryNoise and the integrator."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_base', **kwargs)
+        declared = self._declare_parameters()
+        gp = self.get_parameter
+        arena_name = gp('arena').value
+        self.arena = load_arena(arena_name)        # ArenaError names the file and the problem
+        start_param = declared['start_pose']   # get_parameter() raises while it is unset
+        start = None
+        if start_param.type_ != Parameter.Type.NOT_SET and len(start_param.value) > 0:
+            start = np.asarray(start_param.value, dtype=float)
+            if start.shape != (3,) or not np.all(np.isfinite(start)):
+                raise ValueError(f'start_pose must be empty or 3 finite numbers [x, y, yaw], '
+                                 f'got {list(start_param.value)}')
+        self.model = CreateModel()
+        self.sim = DiffDriveSim(self.arena, self.model, start)   # refuses a colliding start
+        seed = gp('seed').value
+        rng = np.random.default_rng(None if seed < 0 else seed)
+        self.noise = OdometryNoise(gp('odom_trans_noise').value, gp('odom_rot_noise').value, rng)
+        self.odometry = OdometryIntegrator()
+        self.tick_rate_hz = int(gp('tick_rate_hz').value)
+        self.tick_period_ns = round(1e9 / self.tick_rate_hz)
+        self.real_time_factor = float(gp('real_time_factor').value)
+        self.publish_clock = bool(gp('publish_clock').value)
+        self.cmd_vel_timeout_s = float(gp('cmd_vel_timeout_s').value)
+        self.map_frame = gp('map_frame').value
+        self.odom_frame = gp('odom_frame').value
+        self.base_frame = gp('base_frame').value
+
+        # Command and time state. Simulated time starts at 0 when this node owns the clock.
+        self._command = (0.0, 0.0)
+        self._last_cmd_ns: int | None = None
+        self._stopped_by_watchdog = True
+        self._ticks = 0
+        self._sim_ns = 0
+        self._last_tick_ns: int | None = None      # node-clock mode: previous tick time
+        self._bumper_state = (False, False)
+        self._last_bumper_ns: int | None = None
+        self._error_count = 0
+
+        self.clock_pub = self.create_publisher(
+            ClockMsg, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.pose_pub = self.create_publisher(PoseStamped, '/ground_truth/pose', 100)
+        self.odom_pub = self.create_publisher(
+            Odometry, '/odom', QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.bumper_pub = self.create_publisher(Bumper, '/bumper', 10)
+        self.create_subscription(Twist, '/cmd_vel', self._on_cmd_vel, 10)
+        self._init_messages()
+
+        if self.publish_clock:
+            if gp('use_sim_time').value:
+                self.get_logger().warn(
+                    'use_sim_time is true but this node publishes /clock: its timer runs on '
+                    'the wall clock and its messages carry the simulated time it publishes')
+            self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self._reset_pacing()
+            self.timer = self.create_timer(self._timer_period_s(), self._on_wall_timer,
+                                           clock=self._steady)
+        else:
+            self.timer = self.create_timer(1.0 / self.tick_rate_hz, self._on_clock_timer)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        x, y, yaw = self.sim.pose
+        self.get_logger().info(
+            f'arena {self.arena.name!r} ({self.arena.source}), start ({x:.3f}, {y:.3f}, '
+            f'{yaw:.3f}), {self.tick_rate_hz} Hz ticks, '
+            + (f'publishing /clock at real-time factor {self.real_time_factor}'
+               if self.publish_clock else 'following the node clock'))
+
+    # ------------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> dict[str, Parameter]:
+        def desc(text: str, read_only: bool = False, **kw) -> ParameterDescriptor:
+            return ParameterDescriptor(description=text, read_only=read_only, **kw)
+
+        self.declare_parameter('arena', 'paper_1m25', desc(
+            'arena: a packaged name (paper_1m25, open_2m5) or the path of an arena YAML file',
+            True))
+        start_pose = self.declare_parameter('start_pose', Parameter.Type.DOUBLE_ARRAY, desc(
+            "start pose [x m, y m, yaw rad] in the map frame; empty or unset = the arena's",
+            True))
+        self.declare_parameter('odom_trans_noise', 0.02, desc(
+            'odometry translation scale error, standard deviation as a fraction of each '
+            'straight or turning segment (dimensionless; paper: < 5 %)',
+            floating_point_range=[_NOISE_RANGE]))
+        self.declare_parameter('odom_rot_noise', 0.02, desc(
+            'odometry rotation scale error, standard deviation as a fraction (dimensionless)',
+            floating_point_range=[_NOISE_RANGE]))
+        self.declare_parameter('seed', 0, desc(
+            'seed of the odometry noise generator; -1 = a fresh random seed', True,
+            integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter('tick_rate_hz', 200, desc(
+            'simulation ticks per simulated second (Hz)', True,
+            integer_range=[IntegerRange(from_value=10, to_value=2000, step=1)]))
+        self.declare_parameter('real_time_factor', 1.0, desc(
+            'simulated seconds per wall-clock second (only when publish_clock is true)',
+            floating_point_range=[_RTF_RANGE]))
+        self.declare_parameter('publish_clock', True, desc(
+            'true: this node owns simulated time and publishes /clock; false: follow the node '
+            'clock (wall time, or an external /clock with use_sim_time)', True))
+        self.declare_parameter('cmd_vel_timeout_s', 0.5, desc(
+            'stop when /cmd_vel has been silent this long, simulated seconds (s); 0 = never',
+            floating_point_range=[_TIMEOUT_RANGE]))
+        self.declare_parameter('map_frame', 'map', desc('frame of /ground_truth/pose', True))
+        self.declare_parameter('odom_frame', 'odom', desc('frame of /odom', True))
+        self.declare_parameter('base_frame', 'base_link', desc('child frame of /odom', True))
+        return {'start_pose': start_pose}
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        ranges = {'odom_trans_noise': _NOISE_RANGE, 'odom_rot_noise': _NOISE_RANGE,
+                  'real_time_factor': _RTF_RANGE, 'cmd_vel_timeout_s': _TIMEOUT_RANGE}
+        updates: dict[str, float] = {}
+        for p in params:
+            if p.name in ranges:
+                if p.type_ != Parameter.Type.DOUBLE:
+                    return SetParametersResult(
+                        successful=False, reason=f'{p.name} must be a double, got {p.type_.name}')
+                value = float(p.value)
+                r = ranges[p.name]
+                if not math.isfinite(value) or not (r.from_value <= value <= r.to_value):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'{p.name} must be finite and within [{r.from_value}, '
+                               f'{r.to_value}], got {value}')
+                updates[p.name] = value
+            elif p.name == 'use_sim_time' and p.value and self.publish_clock:
+                self.get_logger().warn('use_sim_time set on the node that publishes /clock; '
+                                       'its timer stays on the wall clock')
+        if 'odom_trans_noise' in updates:
+            self.noise.trans_fraction = updates['odom_trans_noise']
+        if 'odom_rot_noise' in updates:
+            self.noise.rot_fraction = updates['odom_rot_noise']
+        if 'cmd_vel_timeout_s' in updates:
+            self.cmd_vel_timeout_s = updates['cmd_vel_timeout_s']
+        if 'real_time_factor' in updates:
+            self.real_time_factor = updates['real_time_factor']
+            if self.publish_clock:
+                self._reset_pacing()
+                self.timer.timer_period_ns = round(self._timer_period_s() * 1e9)
+            else:
+                self.get_logger().warn('real_time_factor has no effect with publish_clock false')
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------------ inputs
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        v = msg.linear.x
+        w = msg.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.get_logger().warn(f'/cmd_vel with a non-finite value (v={v}, w={w}): stopping',
+                                   throttle_duration_sec=1.0)
+            v, w = 0.0, 0.0
+        self._command = (float(v), float(w))
+        self._last_cmd_ns = self._now_ns()
+        if self._stopped_by_watchdog and (v != 0.0 or w != 0.0):
+            self._stopped_by_watchdog = False
+
+    def _now_ns(self) -> int:
+        if self.publish_clock:
+            return self._sim_ns
+        return self.get_clock().now().nanoseconds
+
+    def _current_command(self, now_ns: int) -> tuple[float, float]:
+        """The last command, or a stop when /cmd_vel has been silent too long."""
+        if self._last_cmd_ns is None:
+            return (0.0, 0.0)
+        if self.cmd_vel_timeout_s > 0.0 and \
+                now_ns - self._last_cmd_ns > self.cmd_vel_timeout_s * 1e9:
+            if not self._stopped_by_watchdog:
+                self._stopped_by_watchdog = True
+                self.get_logger().info(
+                    f'/cmd_vel silent for more than {self.cmd_vel_timeout_s} s: stopping')
+            return (0.0, 0.0)
+        return self._command
+
+    # ------------------------------------------------------------------------ time
+    def _timer_period_s(self) -> float:
+        return 1.0 / (self.tick_rate_hz * self.real_time_factor)
+
+    def _reset_pacing(self) -> None:
+        self._pace_epoch_ns = self._steady.now().nanoseconds
+        self._pace_ticks = 0
+
+    def _on_wall_timer(self) -> None:
+        """Run the ticks that are due by the wall clock (1 normally, a few if the timer lags)."""
+        elapsed_s = (self._steady.now().nanoseconds - self._pace_epoch_ns) * 1e-9
+        due = int(elapsed_s * self.tick_rate_hz * self.real_time_factor) - self._pace_ticks
+        if due > MAX_LAG_S * self.tick_rate_hz * self.real_time_factor:
+            # Too far behind (a stall, or a real-time factor this machine cannot reach): give
+            # up the backlog rather than running a burst.
+            self._reset_pacing()
+            due = 1
+        for _ in range(min(max(due, 1), MAX_CATCH_UP_TICKS)):
+            self._sim_ns += self.tick_period_ns
+            self._pace_ticks += 1
+            self._tick(self._sim_ns, self.tick_period_ns * 1e-9)
+
+    def _on_clock_timer(self) -> None:
+        """publish_clock false: step by the time the node clock moved since the last tick."""
+        now_ns = self.get_clock().now().nanoseconds
+        last = self._last_tick_ns
+        self._last_tick_ns = now_ns
+        if last is None or now_ns <= last:
+            return          # first tick, paused or jumped back in time: nothing to integrate
+        dt = min((now_ns - last) * 1e-9, 1.0)
+        self._tick(now_ns, dt)
+
+    # ------------------------------------------------------------------------ the tick
+    def _tick(self, now_ns: int, dt: float) -> None:
+        try:
+            v, w = self._current_command(now_ns)
+            if self.noise.on_command(v, w):
+                self.odometry.new_segment()
+            result = self.sim.step(v, w, dt)
+            d_trans, d_rot = self.noise.apply(result.d_trans, result.d_rot)
+            odom_pose = self.odometry.integrate(d_trans, d_rot)
+            sec, nsec = _sec_nsec(now_ns)
+            if self.publish_clock:
+                self._clock_msg.clock.sec = sec
+                self._clock_msg.clock.nanosec = nsec
+                self.clock_pub.publish(self._clock_msg)
+            self._publish_pose(sec, nsec, result.pose)
+            self._publish_odom(sec, nsec, odom_pose, d_trans / dt, d_rot / dt)
+            self._publish_bumper(now_ns, sec, nsec, result.bump_left, result.bump_right)
+            self._ticks += 1
+        except Exception as exc:  # noqa: BLE001 - one bad tick must not kill the simulation
+            self._error_count += 1
+            self.get_logger().error(f'simulation tick failed ({self._error_count} so far): '
+                                    f'{type(exc).__name__}: {exc}', throttle_duration_sec=1.0)
+
+    def _init_messages(self) -> None:
+        self._clock_msg = ClockMsg()
+        self._pose_msg = PoseStamped()
+        self._pose_msg.header.frame_id = self.map_frame
+        self._odom_msg = Odometry()
+        self._odom_msg.header.frame_id = self.odom_frame
+        self._odom_msg.child_frame_id = self.base_frame
+        self._bumper_msg = Bumper()
+
+    def _publish_pose(self, sec: int, nsec: int, pose: np.ndarray) -> None:
+        msg = self._pose_msg
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nsec
+        msg.pose.position.x = float(pose[0])
+        msg.pose.position.y = float(pose[1])
+        _, _, qz, qw = yaw_to_quaternion(float(pose[2]))
+        msg.pose.orientation.z = qz
+        msg.pose.orientation.w = qw
+        self.pose_pub.publish(msg)
+
+    def _publish_odom(self, sec: int, nsec: int, pose: np.ndarray, v: float, w: float) -> None:
+        msg = self._odom_msg
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nsec
+        msg.pose.pose.position.x = float(pose[0])
+        msg.pose.pose.position.y = float(pose[1])
+        _, _, qz, qw = yaw_to_quaternion(float(pose[2]))
+        msg.pose.pose.orientation.z = qz
+        msg.pose.pose.orientation.w = qw
+        var_xy, var_yaw = self.odometry.variance(self.noise.trans_fraction,
+                                                 self.noise.rot_fraction)
+        big = UNUSED_COVARIANCE
+        msg.pose.covariance = [
+            var_xy, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, var_xy, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, big, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, big, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, big, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, var_yaw]
+        msg.twist.twist.linear.x = float(v)
+        msg.twist.twist.angular.z = float(w)
+        var_v = (self.noise.trans_fraction * v) ** 2 + TWIST_VARIANCE_FLOOR
+        var_w = (self.noise.rot_fraction * w) ** 2 + TWIST_VARIANCE_FLOOR
+        msg.twist.covariance = [
+            var_v, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, big, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, big, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, big, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, big, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, var_w]
+        self.odom_pub.publish(msg)
+
+    def _publish_bumper(self, now_ns: int, sec: int, nsec: int, left: bool,
+                        right: bool) -> None:
+        state = (bool(left), bool(right))
+        due = (self._last_bumper_ns is None
+               or now_ns - self._last_bumper_ns >= BUMPER_PERIOD_S * 1e9)
+        if state == self._bumper_state and not due:
+            return
+        self._bumper_state = state
+        self._last_bumper_ns = now_ns
+        msg = self._bumper_msg
+        msg.header.stamp.sec = sec
+        msg.header.stamp.nanosec = nsec
+        msg.header.frame_id = self.base_frame
+        msg.left, msg.right = state
+        msg.wheel_drop = False
+        self.bumper_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    node = None
+    try:
+        rclpy.init(args=args)
+        try:
+            node = SimBaseNode()
+        except (ArenaError, ValueError, rclpy.exceptions.ParameterException) as exc:
+            rclpy.logging.get_logger('sim_base').fatal(f'cannot start: {exc}')
+            return 1
+        # The events executor runs this node's 200 * rtf Hz timer at about a third of the CPU
+        # of the default executor (2.9 % vs 7.1 % at rtf 1), and only it keeps up at rtf 4.
+        # Its spin() neither fired this timer nor returned on Ctrl-C here (rclpy 7.1, Jazzy),
+        # so spin_once() with a timeout is looped instead.
+        try:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        except ImportError:
+            executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,239 @@
+"""sim_base in-process over DDS (domain 11): motion, time, watchdog, bumper, parameters."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import math
+import time
+
+from create_base.arena import ArenaError
+from create_base.sim_base_node import SimBaseNode
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from whisker_msgs.msg import Bumper
+
+DOMAIN_ID = 11
+RTF = 4.0
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class Harness:
+    """A sim_base node and a probe node on one executor in a private context."""
+
+    def __init__(self, ctx, overrides: list[Parameter]) -> None:
+        self.ctx = ctx
+        self.sim = SimBaseNode(context=ctx, parameter_overrides=[
+            Parameter('real_time_factor', value=RTF), *overrides])
+        self.probe = Node('probe', context=ctx)
+        self.poses: list[PoseStamped] = []
+        self.odoms: list[Odometry] = []
+        self.clocks: list[ClockMsg] = []
+        self.bumpers: list[Bumper] = []
+        best_effort = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self.probe.create_subscription(PoseStamped, '/ground_truth/pose', self.poses.append, 100)
+        self.probe.create_subscription(Odometry, '/odom', self.odoms.append, best_effort)
+        self.probe.create_subscription(ClockMsg, '/clock', self.clocks.append, best_effort)
+        self.probe.create_subscription(Bumper, '/bumper', self.bumpers.append, 10)
+        self.cmd_pub = self.probe.create_publisher(Twist, '/cmd_vel', 10)
+        self.executor = EventsExecutor(context=ctx)
+        self.executor.add_node(self.sim)
+        self.executor.add_node(self.probe)
+
+    def spin_until(self, done: Callable[[], bool], wall_timeout: float,
+                   every: Callable[[], None] | None = None) -> bool:
+        end = time.monotonic() + wall_timeout
+        while time.monotonic() < end:
+            if every is not None:
+                every()
+            self.executor.spin_once(timeout_sec=0.01)
+            if done():
+                return True
+        return False
+
+    def drive(self, v: float, w: float) -> Callable[[], None]:
+        msg = Twist()
+        msg.linear.x = v
+        msg.angular.z = w
+        return lambda: self.cmd_pub.publish(msg)
+
+    def sim_time(self) -> float:
+        return self.sim._sim_ns * 1e-9
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.sim.destroy_node()
+        self.probe.destroy_node()
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.context.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    yield context
+    rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def make(ctx):
+    harnesses = []
+
+    def factory(*overrides: Parameter) -> Harness:
+        h = Harness(ctx, list(overrides))
+        harnesses.append(h)
+        return h
+
+    yield factory
+    for h in harnesses:
+        h.close()
+
+
+def test_drives_at_commanded_speed_in_sim_time(make):
+    h = make(Parameter('odom_trans_noise', value=0.0), Parameter('odom_rot_noise', value=0.0))
+    # Wait for discovery, then drive at 0.1 m/s for 1.5 s of simulated time.
+    assert h.spin_until(lambda: len(h.poses) > 5 and len(h.clocks) > 5, 10.0)
+    drive = h.drive(0.1, 0.0)
+    assert h.spin_until(lambda: h.sim.sim._pose[0] > -0.199, 10.0, drive)
+    t_start = h.sim_time()
+    assert h.spin_until(lambda: h.sim_time() > t_start + 1.5, 10.0, drive)
+    h.spin_until(lambda: False, 0.05)
+    moving = [p for p in h.poses if stamp_s(p.header.stamp) > t_start + 0.1]
+    first, last = moving[0], moving[-1]
+    dt = stamp_s(last.header.stamp) - stamp_s(first.header.stamp)
+    speed = (last.pose.position.x - first.pose.position.x) / dt
+    assert dt > 1.0
+    assert speed == pytest.approx(0.1, rel=0.01)
+    assert first.header.frame_id == 'map'
+    # Odometry (noise off) advances the same, from the odom origin, at the same stamps.
+    odom = [o for o in h.odoms if stamp_s(o.header.stamp) > t_start + 0.1]
+    assert odom, 'no /odom received'
+    o0, o1 = odom[0], odom[-1]
+    odt = stamp_s(o1.header.stamp) - stamp_s(o0.header.stamp)
+    assert (o1.pose.pose.position.x - o0.pose.pose.position.x) / odt == pytest.approx(0.1,
+                                                                                      rel=0.01)
+    assert o1.twist.twist.linear.x == pytest.approx(0.1)
+    assert o1.header.frame_id == 'odom' and o1.child_frame_id == 'base_link'
+    assert h.odoms[0].pose.pose.position.x == pytest.approx(0.0, abs=1e-3)  # starts at 0
+    assert o1.pose.pose.position.x == pytest.approx(
+        last.pose.position.x - h.sim.arena.start_pose[0], abs=0.02)
+    # /clock ticks by exactly 1/200 s and messages carry that time.
+    clock_ns = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in h.clocks])
+    steps = np.diff(clock_ns)
+    assert np.all(steps > 0)
+    assert np.median(steps) == 5_000_000
+    assert np.all(steps % 5_000_000 == 0)
+    clock_set = set(clock_ns.tolist())
+    pose_ns = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in h.poses[-20:]]
+    assert sum(t in clock_set for t in pose_ns) >= 15       # best-effort /clock may drop some
+
+
+def test_real_time_factor_paces_sim_time(make):
+    h = make()
+    assert h.spin_until(lambda: h.sim_time() > 0.2, 10.0)
+    w0, s0 = time.monotonic(), h.sim_time()
+    h.spin_until(lambda: False, 1.0)
+    rate = (h.sim_time() - s0) / (time.monotonic() - w0)
+    assert rate == pytest.approx(RTF, rel=0.15)
+
+
+def test_watchdog_stops_the_robot(make):
+    h = make(Parameter('cmd_vel_timeout_s', value=0.3))
+    assert h.spin_until(lambda: len(h.poses) > 5, 10.0)
+    drive = h.drive(0.0, 0.5)
+    assert h.spin_until(lambda: h.sim.sim._pose[2] > 0.2, 10.0, drive)
+    last_cmd = h.sim._last_cmd_ns * 1e-9
+    assert h.spin_until(lambda: h.sim_time() > last_cmd + 1.0, 10.0)
+    h.spin_until(lambda: False, 0.05)
+    late = [p for p in h.poses if stamp_s(p.header.stamp) > last_cmd + 0.35]
+    assert len(late) > 50
+    yaws = [2.0 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in late]
+    assert max(yaws) - min(yaws) < 1e-9
+    # Before the timeout it was still turning.
+    early = [p for p in h.poses if last_cmd - 0.2 < stamp_s(p.header.stamp) < last_cmd + 0.25]
+    yaws = [2.0 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in early]
+    assert max(yaws) - min(yaws) > 0.1
+
+
+def test_driving_into_wall_bumps(make):
+    h = make(Parameter('start_pose', value=[0.35, -0.2, 0.0]))
+    assert h.spin_until(lambda: len(h.bumpers) > 0, 10.0)
+    assert not h.bumpers[-1].left and not h.bumpers[-1].right
+    drive = h.drive(0.2, 0.0)
+    assert h.spin_until(lambda: h.bumpers and h.bumpers[-1].left and h.bumpers[-1].right,
+                        20.0, drive)
+    t_bump = h.sim_time()
+    h.spin_until(lambda: h.sim_time() > t_bump + 0.5, 10.0, drive)
+    x = h.sim.sim.pose[0]
+    assert x == pytest.approx(0.625 - 0.165, abs=1e-3)
+    assert x <= 0.625 - 0.165
+    # Still pushing: the bumper stays pressed and is republished at about 10 Hz.
+    pressed = [b for b in h.bumpers if stamp_s(b.header.stamp) > t_bump + 0.05]
+    assert pressed and all(b.left and b.right for b in pressed)
+    assert len(pressed) >= 3
+
+
+def test_invalid_parameters_refused(make):
+    h = make()
+    node = h.sim
+    bad = [
+        Parameter('real_time_factor', value=float('nan')),
+        Parameter('real_time_factor', value=100.0),
+        Parameter('odom_trans_noise', value=-0.1),
+        Parameter('cmd_vel_timeout_s', value='long'),
+        Parameter('arena', value='open_2m5'),          # read-only
+        Parameter('tick_rate_hz', value=400),          # read-only
+    ]
+    for param in bad:
+        result = node.set_parameters([param])[0]
+        assert not result.successful, param.name
+        assert result.reason
+    assert node.real_time_factor == RTF
+    assert node.get_parameter('arena').value == 'paper_1m25'
+    ok = node.set_parameters([Parameter('odom_trans_noise', value=0.1),
+                              Parameter('real_time_factor', value=2.0)])
+    assert all(r.successful for r in ok)
+    assert node.noise.trans_fraction == 0.1
+    assert node.timer.timer_period_ns == round(1e9 / 400.0)
+
+
+def test_bad_arena_and_start_pose_refused(ctx):
+    with pytest.raises(ArenaError, match='no packaged arena'):
+        SimBaseNode(context=ctx, parameter_overrides=[Parameter('arena', value='nowhere')])
+    with pytest.raises(ValueError, match='wall or obstacle'):
+        SimBaseNode(context=ctx, parameter_overrides=[
+            Parameter('start_pose', value=[0.6, 0.0, 0.0])])
+    with pytest.raises(ValueError, match='start_pose'):
+        SimBaseNode(context=ctx, parameter_overrides=[Parameter('start_pose', value=[0.0, 0.0])])
+
+
+def test_follows_node_clock_without_publishing_clock(make):
+    h = make(Parameter('publish_clock', value=False), Parameter('tick_rate_hz', value=100))
+    drive = h.drive(0.1, 0.0)
+    assert h.spin_until(lambda: len(h.poses) > 60, 10.0, drive)
+    assert not h.clocks
+    # Stamps are wall-clock times, ticks about 10 ms apart (timer jitter on a loaded machine),
+    # and the robot moves at 0.1 m/s whatever the actual tick intervals.
+    stamps = np.array([stamp_s(p.header.stamp) for p in h.poses])
+    assert abs(stamps[-1] - time.time()) < 5.0
+    assert np.all(np.diff(stamps) > 0.0) and np.median(np.diff(stamps)) < 0.05
+    moving = [p for p in h.poses if p.pose.position.x > -0.199]
+    dt = stamp_s(moving[-1].header.stamp) - stamp_s(moving[0].header.stamp)
+    dx = moving[-1].pose.position.x - moving[0].pose.position.x
+    assert dx / dt == pytest.approx(0.1, rel=0.05)
+
+
+def test_use_sim_time_on_the_clock_owner_is_harmless(make):
+    h = make(Parameter('use_sim_time', value=True))
+    assert h.spin_until(lambda: h.sim_time() > 0.5, 10.0)
+    assert len(h.clocks) > 10

@@ -1,0 +1,445 @@
+"""`sim_whiskers`: the simulated whisker array (paper II-A) as a ROS node.
+
+Subscribes the ground-truth pose of the robot (`/ground_truth/pose`, map frame, ~200 Hz of sim
+time from sim_base), samples it at exact multiples of 1 / sample_rate_hz of its stamps by linear
+interpolation between consecutive messages, runs `strain_sim.WhiskerArraySim` on those samples
+and publishes `/whisker/strain` in blocks of `samples_per_message` samples (100 Hz by default),
+with contiguous `first_sample_index`. `/whisker/info` (transient_local) carries the geometry.
+
+A pose stamped earlier than the previous one (sim restart) or after a gap longer than
+`max_pose_gap` resets the simulation state; the stream's sample index keeps counting so that
+subscribers never see a repeated index.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+
+from builtin_interfaces.msg import Time
+from create_base.arena import ArenaError, load_arena
+from create_base.geometry import quaternion_to_yaw, wrap_angle
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from whisker_driver.array_geometry import MAX_WHISKERS, WhiskerArrayGeometry, default_array
+from whisker_driver.beam import DEFAULT_YOUNGS_MODULUS, TaperedWhisker
+from whisker_driver.strain_sim import StrainSimParams, WhiskerArraySim
+from whisker_msgs.msg import WhiskerArrayInfo, WhiskerStrain
+
+_FLOAT, _INT, _STR, _FLOATS, _STRS = 'float', 'int', 'str', 'floats', 'strs'
+_NS = 1_000_000_000
+
+_DEFAULT = default_array()
+_SIM = StrainSimParams()
+
+# name: (kind, default, description, (min, max) or None, read_only)
+PARAMETERS = {
+    'arena': (_STR, 'paper_1m25', 'arena name (create_base/arenas) or path of an arena file',
+              None, True),
+    'sample_rate_hz': (_FLOAT, 2000.0, '[Hz] whisker sampling rate (paper: 2 kHz)',
+                       (10.0, 20000.0), True),
+    'samples_per_message': (_INT, 20, 'samples per /whisker/strain block', (1, 200), True),
+    'whisker_names': (_STRS, list(_DEFAULT.names), 'whisker names, in sample order', None,
+                      True),
+    'base_x': (_FLOATS, _DEFAULT.base_x.tolist(), '[m] whisker base x in the base frame', None,
+               True),
+    'base_y': (_FLOATS, _DEFAULT.base_y.tolist(), '[m] whisker base y in the base frame', None,
+               True),
+    'yaw_deg': (_FLOATS, np.degrees(_DEFAULT.yaw).tolist(),
+                '[deg] resting shaft direction, anticlockwise from +x of the base frame', None,
+                True),
+    'length': (_FLOATS, _DEFAULT.length.tolist(), '[m] shaft lengths', None, True),
+    'contact_radius': (_FLOAT, 0.13, '[m] radius at which contacts are declared (paper: 0.13); '
+                       'republished on /whisker/info when changed', (0.001, 1.0), False),
+    'base_diameter': (_FLOAT, 1.45e-3, '[m] shaft diameter at the base (paper: 1.45 mm)',
+                      (1e-5, 0.05), True),
+    'tip_diameter': (_FLOAT, 0.3e-3, '[m] shaft diameter at the tip (paper: 0.3 mm)',
+                     (1e-5, 0.05), True),
+    'youngs_modulus': (_FLOAT, DEFAULT_YOUNGS_MODULUS, '[Pa] Young modulus of the shaft '
+                       '(nanocure25-like photopolymer)', (1e6, 1e12), True),
+    'elevation_deg': (_FLOAT, _SIM.elevation_deg, '[deg] downward tilt of the shafts (sets the '
+                      'vertical channel)', (-80.0, 80.0), False),
+    'friction_coefficient': (_FLOAT, _SIM.friction_coefficient, 'Coulomb friction whisker / '
+                             'surface', (0.0, 5.0), False),
+    'max_deflection_ratio': (_FLOAT, _SIM.max_deflection_ratio, 'load-point deflection beyond '
+                             'which it grows only logarithmically, fraction of the load arc '
+                             'length', (0.01, 1.0), False),
+    'max_strain': (_FLOAT, _SIM.max_strain, '[microstrain] saturation of the quasi-static strain',
+                   (1.0, 1e6), False),
+    'natural_frequency_hz': (_FLOAT, _SIM.natural_frequency_hz, '[Hz] natural frequency of the '
+                             'strain dynamics', (1.0, 1000.0), False),
+    'damping_ratio': (_FLOAT, _SIM.damping_ratio, 'damping ratio of the strain dynamics',
+                      (0.001, 10.0), False),
+    'vibration_frequency_hz': (_FLOAT, _SIM.vibration_frequency_hz, '[Hz] centre of the body '
+                               'vibration band', (1.0, 1000.0), False),
+    'vibration_per_speed': (_FLOAT, _SIM.vibration_per_speed, '[microstrain rms per m/s] body '
+                            'vibration amplitude per robot speed', (0.0, 1e5), False),
+    'noise_std': (_FLOAT, _SIM.noise_std, '[microstrain] white sensor noise sd', (0.0, 1e4),
+                  False),
+    'max_pose_gap': (_FLOAT, 0.5, '[s] longest gap between poses that is interpolated; a longer '
+                     'one resets the simulation', (0.001, 60.0), False),
+    'seed': (_INT, 0, 'seed of the noise generator; -1 draws one from the OS (logged)',
+             (-1, 2147483647), True),
+    'base_frame': (_STR, 'base_link', 'robot body frame (strain and info header frame_id)',
+                   None, False),
+    'map_frame': (_STR, 'map', 'frame of the ground-truth poses; others are dropped', None,
+                  False),
+}
+
+# Live parameters forwarded to StrainSimParams under the same name.
+_SIM_KEYS = ('elevation_deg', 'friction_coefficient', 'max_deflection_ratio', 'max_strain',
+             'natural_frequency_hz', 'damping_ratio', 'vibration_frequency_hz',
+             'vibration_per_speed', 'noise_std')
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    kind, _, text, bounds, read_only = PARAMETERS[name]
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if bounds is not None and kind == _FLOAT:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
+    elif bounds is not None and kind == _INT:
+        descriptor.integer_range = [
+            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+    return descriptor
+
+
+def _check_value(name: str, value) -> str | None:
+    """Reason to refuse `value` for parameter `name`, or None."""
+    kind, _, _, bounds, _ = PARAMETERS[name]
+    if kind == _FLOAT:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number, got {value!r}'
+        if not math.isfinite(value):
+            return f'{name} must be finite, got {value}'
+    elif kind == _INT:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'{name} must be an integer, got {value!r}'
+    elif kind == _STR:
+        if not isinstance(value, str) or not value.strip():
+            return f'{name} must be a non-empty string, got {value!r}'
+    elif kind == _FLOATS:
+        try:
+            values = [float(v) for v in value]
+        except (TypeError, ValueError):
+            return f'{name} must be a list of numbers, got {value!r}'
+        if not 1 <= len(values) <= MAX_WHISKERS or not all(math.isfinite(v) for v in values):
+            return f'{name} must be 1..{MAX_WHISKERS} finite numbers, got {values!r}'
+    elif kind == _STRS:
+        if not value or not all(isinstance(v, str) and v for v in value):
+            return f'{name} must be a list of non-empty strings, got {value!r}'
+    if bounds is not None and not (bounds[0] <= value <= bounds[1]):
+        return f'{name} = {value} is outside [{bounds[0]}, {bounds[1]}]'
+    return None
+
+
+def geometry_from(values: dict) -> WhiskerArrayGeometry:
+    """Whisker array from the parameter values; ValueError when they do not fit together."""
+    return WhiskerArrayGeometry(
+        names=list(values['whisker_names']), base_x=values['base_x'], base_y=values['base_y'],
+        yaw=np.radians(np.asarray(values['yaw_deg'], dtype=float)), length=values['length'],
+        contact_radius=values['contact_radius'])
+
+
+def sim_params_from(values: dict) -> StrainSimParams:
+    """Strain-model parameters from the node's parameter values (ValueError if unusable)."""
+    return StrainSimParams(sample_rate_hz=values['sample_rate_hz'],
+                           **{k: values[k] for k in _SIM_KEYS})
+
+
+def _time_msg(ns: int) -> Time:
+    return Time(sec=int(ns // _NS), nanosec=int(ns % _NS))
+
+
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+class SimWhiskersNode(Node):
+    """Thin adapter: ground-truth poses -> WhiskerArraySim -> /whisker/strain blocks."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_whiskers', **kwargs)
+        self._values = {name: spec[1] for name, spec in PARAMETERS.items()}
+        self._sim: WhiskerArraySim | None = None
+        self._warned_frames: set[str] = set()
+        # Registered before declaring so that overrides are validated too.
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        for name, (kind, default, _, _, _) in PARAMETERS.items():
+            if kind == _FLOATS:
+                value = [float(v) for v in default]
+            elif kind == _STRS:
+                value = [str(v) for v in default]
+            else:
+                value = default
+            self.declare_parameter(name, value, _descriptor(name))
+        values = self._values
+        log = self.get_logger()
+
+        try:
+            self.geometry = geometry_from(values)
+        except ValueError as exc:
+            log.error(f'invalid whisker geometry parameters ({exc}); using the default array '
+                      f'{_DEFAULT.names}')
+            self.geometry = default_array()
+            self.geometry.contact_radius = values['contact_radius']
+        try:
+            arena = load_arena(values['arena'])
+        except (ArenaError, OSError, ValueError) as exc:
+            log.error(f'cannot load arena {values["arena"]!r} ({exc}); using paper_1m25')
+            arena = load_arena('paper_1m25')
+        seed = values['seed']
+        if seed < 0:
+            seed = int(np.random.SeedSequence().entropy % (2 ** 31))
+            log.info(f'seed -1: drew seed {seed}')
+        try:
+            whisker = TaperedWhisker(
+                length=float(np.max(self.geometry.length)),
+                base_diameter=values['base_diameter'], tip_diameter=values['tip_diameter'],
+                youngs_modulus=values['youngs_modulus'])
+        except ValueError as exc:
+            log.error(f'invalid whisker beam parameters ({exc}); using the paper whisker')
+            whisker = TaperedWhisker(length=float(np.max(self.geometry.length)))
+        self._sim = WhiskerArraySim(arena, self.geometry, whisker, sim_params_from(values),
+                                    np.random.default_rng(seed))
+        self.arena_name = arena.name
+
+        self._rate = values['sample_rate_hz']
+        self._block = values['samples_per_message']
+        self._count = self.geometry.count
+        # Sampling state: previous pose (ns, x, y, yaw), next sample tick, pending output.
+        self._prev_ns: int | None = None
+        self._prev_pose: np.ndarray | None = None
+        self._next_tick = 0
+        self._pending_tick = 0                      # tick of the first pending sample
+        self._pending_h = np.zeros((0, self._count), dtype=np.float32)
+        self._pending_v = np.zeros((0, self._count), dtype=np.float32)
+        self._in_ticks: list[np.ndarray] = []       # queued sample ticks and poses to simulate
+        self._in_poses: list[np.ndarray] = []
+        self._in_count = 0
+        self.next_sample_index = 0                  # running index of the stream
+        self.resets = 0
+        self.blocks_published = 0
+        self.poses_received = 0                     # every pose message handled, used or not
+
+        strain_qos = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST,
+                                reliability=ReliabilityPolicy.BEST_EFFORT,
+                                durability=DurabilityPolicy.VOLATILE)
+        info_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        pose_qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        self._strain_pub = self.create_publisher(WhiskerStrain, '/whisker/strain', strain_qos)
+        self._info_pub = self.create_publisher(WhiskerArrayInfo, '/whisker/info', info_qos)
+        self.create_subscription(PoseStamped, '/ground_truth/pose', self._on_pose, pose_qos)
+        self.publish_info()
+        log.info(f'sim_whiskers: {self._count} whiskers {self.geometry.names} in arena '
+                 f'{self.arena_name!r}, {self._rate:g} Hz in blocks of {self._block} samples, '
+                 f'noise {values["noise_std"]:g} microstrain, seed {seed}')
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        candidate = dict(self._values)
+        for param in params:
+            if param.name not in PARAMETERS:
+                continue
+            value = param.value
+            kind = PARAMETERS[param.name][0]
+            if kind == _FLOATS and value is not None:
+                try:
+                    value = [float(v) for v in value]
+                except (TypeError, ValueError):
+                    return SetParametersResult(
+                        successful=False, reason=f'{param.name} must be a list of numbers')
+            elif kind == _STRS and value is not None:
+                value = list(value)
+            elif kind == _FLOAT and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            reason = _check_value(param.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            candidate[param.name] = value
+        try:
+            sim_params = sim_params_from(candidate)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if self._sim is not None:
+            self._sim.set_params(sim_params)
+            radius_changed = candidate['contact_radius'] != self._values['contact_radius']
+            frame_changed = candidate['base_frame'] != self._values['base_frame']
+            self.geometry.contact_radius = candidate['contact_radius']
+            self._values = candidate
+            if radius_changed or frame_changed:
+                self.publish_info()
+            return SetParametersResult(successful=True)
+        self._values = candidate
+        return SetParametersResult(successful=True)
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def publish_info(self) -> None:
+        g = self.geometry
+        msg = WhiskerArrayInfo()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self._values['base_frame']
+        msg.names = list(g.names)
+        msg.base_x = array.array('f', g.base_x.astype(np.float32).tobytes())
+        msg.base_y = array.array('f', g.base_y.astype(np.float32).tobytes())
+        msg.yaw = array.array('f', g.yaw.astype(np.float32).tobytes())
+        msg.length = array.array('f', g.length.astype(np.float32).tobytes())
+        msg.contact_radius = float(g.contact_radius)
+        msg.sample_rate_hz = float(self._rate)
+        self._info_pub.publish(msg)
+
+    def _publish_blocks(self, flush: bool = False) -> None:
+        """Publish every complete block pending (and a last partial one with `flush`)."""
+        block = self._block
+        while self._pending_h.shape[0] >= block or (flush and self._pending_h.shape[0] > 0):
+            n = min(block, self._pending_h.shape[0])
+            msg = WhiskerStrain()
+            msg.header.stamp = _time_msg(round(self._pending_tick * _NS / self._rate))
+            msg.header.frame_id = self._values['base_frame']
+            msg.sample_rate_hz = float(self._rate)
+            msg.first_sample_index = self.next_sample_index
+            msg.num_whiskers = self._count
+            msg.num_samples = n
+            msg.horizontal = array.array('f', self._pending_h[:n].tobytes())
+            msg.vertical = array.array('f', self._pending_v[:n].tobytes())
+            msg.flags = array.array('B', bytes(n))
+            self._strain_pub.publish(msg)
+            self.blocks_published += 1
+            self.next_sample_index += n
+            self._pending_tick += n
+            self._pending_h = self._pending_h[n:]
+            self._pending_v = self._pending_v[n:]
+
+    # -- input ---------------------------------------------------------------------------------
+
+    def _warn_frame(self, got: str) -> bool:
+        """False (and one warning per frame) for a pose in a frame other than map_frame."""
+        expected = self._values['map_frame']
+        if got and got != expected:
+            if got not in self._warned_frames:
+                self._warned_frames.add(got)
+                self.get_logger().warn(
+                    f'dropping ground-truth poses in frame {got!r}; expected {expected!r}')
+            return False
+        return True
+
+    def _restart(self, stamp_ns: int, pose: np.ndarray, why: str) -> None:
+        self._run(flush=True)
+        self._sim.reset()
+        self.resets += 1
+        self.get_logger().warn(f'{why}: simulation state reset (reset {self.resets}); '
+                               f'stream continues at sample index {self.next_sample_index}')
+        self._start(stamp_ns, pose)
+
+    def _start(self, stamp_ns: int, pose: np.ndarray) -> None:
+        self._prev_ns = stamp_ns
+        self._prev_pose = pose
+        # First sample strictly after this pose.
+        self._next_tick = math.floor(stamp_ns * self._rate / _NS + 1e-9) + 1
+        self._pending_tick = self._next_tick
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        self.poses_received += 1
+        if not self._warn_frame(msg.header.frame_id):
+            return
+        q = msg.pose.orientation
+        pose = np.array([msg.pose.position.x, msg.pose.position.y,
+                         float(quaternion_to_yaw(q.x, q.y, q.z, q.w))])
+        if not np.all(np.isfinite(pose)):
+            self.get_logger().warn('ignoring a non-finite ground-truth pose',
+                                   throttle_duration_sec=5.0)
+            return
+        stamp_ns = _stamp_ns(msg.header.stamp)
+        if self._prev_ns is None:
+            self._start(stamp_ns, pose)
+            return
+        if stamp_ns < self._prev_ns:
+            self._restart(stamp_ns, pose, f'ground-truth pose went back in time from '
+                          f'{self._prev_ns / _NS:.4f} s to {stamp_ns / _NS:.4f} s')
+            return
+        if stamp_ns == self._prev_ns:
+            return
+        gap = (stamp_ns - self._prev_ns) / _NS
+        if gap > self._values['max_pose_gap']:
+            self._restart(stamp_ns, pose, f'{gap:.3f} s without a ground-truth pose')
+            return
+        last_tick = math.floor(stamp_ns * self._rate / _NS + 1e-9)
+        if last_tick >= self._next_tick:
+            self._interpolate(np.arange(self._next_tick, last_tick + 1), stamp_ns, pose)
+            self._next_tick = last_tick + 1
+        self._prev_ns = stamp_ns
+        self._prev_pose = pose
+        self._run()
+
+    def _interpolate(self, ticks: np.ndarray, stamp_ns: int, pose: np.ndarray) -> None:
+        """Queue the poses at the sample ticks in (previous pose, this pose] for simulation."""
+        times = ticks / self._rate                                  # [s]
+        t0 = self._prev_ns / _NS
+        alpha = (times - t0) / (stamp_ns / _NS - t0)
+        prev = self._prev_pose
+        dyaw = float(wrap_angle(pose[2] - prev[2]))
+        poses = np.empty((ticks.size, 3))
+        poses[:, :2] = prev[:2] + alpha[:, None] * (pose[:2] - prev[:2])
+        poses[:, 2] = np.asarray(wrap_angle(prev[2] + alpha * dyaw), dtype=float)
+        self._in_ticks.append(ticks)
+        self._in_poses.append(poses)
+        self._in_count += ticks.size
+
+    def _run(self, flush: bool = False) -> None:
+        """Simulate the queued samples in whole blocks (all of them with `flush`), publish."""
+        n = self._in_count if flush else self._in_count - self._in_count % self._block
+        if n > 0:
+            ticks = np.concatenate(self._in_ticks)
+            poses = np.concatenate(self._in_poses)
+            self._in_ticks = [ticks[n:]]
+            self._in_poses = [poses[n:]]
+            self._in_count -= n
+            try:
+                out = self._sim.simulate(ticks[:n] / self._rate, poses[:n])
+            except ValueError as exc:
+                self.get_logger().error(f'strain simulation failed ({exc}); dropping '
+                                        f'{n} samples and resetting')
+                self._publish_blocks(flush=True)
+                self._sim.reset()
+                self._pending_tick = int(ticks[n - 1]) + 1
+                return
+            self._pending_h = np.concatenate(
+                (self._pending_h, out.horizontal.astype(np.float32)))
+            self._pending_v = np.concatenate(
+                (self._pending_v, out.vertical.astype(np.float32)))
+        self._publish_blocks(flush)
+
+
+def main(args=None) -> None:
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = SimWhiskersNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,503 @@
+"""ROS 2 adapter of the exploration FSM (whisker_fsm.fsm): strain, odometry and bumps in,
+velocity commands, transitions and tactile observations out.
+
+Executor: rclpy.experimental.EventsExecutor (about 2.5x cheaper than the default executor at the
+100+ strain blocks per second this node receives). Its timers follow the node's ROS clock, so
+they run on sim time with use_sim_time (checked with a /clock publisher at real-time factors 1
+and 5); it is spun with spin_once(timeout) (see main).
+"""
+
+from __future__ import annotations
+
+import array
+from dataclasses import fields, replace
+import math
+import signal
+
+from builtin_interfaces.msg import Time as TimeMsg
+from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
+from geometry_msgs.msg import Point, Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from whisker_fsm.fsm import (
+    Command,
+    Event,
+    ExplorationFsm,
+    FsmParams,
+    FsmState,
+    Observation,
+    Transition,
+    WhiskerGeometry,
+)
+from whisker_msgs.msg import (
+    Bumper,
+    FsmTransition,
+    TactileObservation,
+    WhiskerArrayInfo,
+    WhiskerStrain,
+)
+
+SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# name -> (description with units, (min, max) or None for arrays)
+_FSM_PARAMETERS: dict[str, tuple[str, tuple | None]] = {
+    'fwd1_speed': ('[m/s] FWD_1 forward speed (paper 0.05)', (0.001, 0.5)),
+    'fwd2_speed': ('[m/s] FWD_2 creep speed (paper 0.02)', (0.001, 0.5)),
+    'back_speed': ('[m/s] BACK reverse speed, positive (paper 0.05)', (0.001, 0.5)),
+    'turn_speed': ('[rad/s] TURN on-the-spot rate (paper 0.3)', (0.01, 3.0)),
+    'step_duration': ('[s] length of each FWD_1, FWD_2 and BACK step (paper 0.5)', (0.05, 10.0)),
+    'contact_threshold': ('[microstrain] |(h, v)| above this is a contact', (0.1, 1.0e5)),
+    'safety_threshold': ('[microstrain] strain above this stops the motion (ABORT); must be '
+                         'above contact_threshold', (0.1, 1.0e6)),
+    'turn_weights': ('turn mixture component weights (>= 0, normalised)', None),
+    'turn_means': ('[rad] turn mixture component means (paper 0.14 pi, 0.3 pi)', None),
+    'turn_variances': ('[rad^2] turn mixture component variances (paper 0, 0.25 pi)', None),
+    'max_fwd2_steps': ('FWD_2 steps without a second contact before ABORT', (1, 1000)),
+    'strain_timeout_s': ('[s] no valid strain for longer -> STOPPED', (0.01, 10.0)),
+    'contact_radius': ('[m] radius a contact is declared at when /whisker/info gives none '
+                       '(paper 0.13)', (0.001, 1.0)),
+    'strain_window_max_s': ('[s] cap of the HIT_1 -> HIT_2 strain log', (0.1, 120.0)),
+}
+_FIELD_NAMES = tuple(f.name for f in fields(FsmParams))
+_ARRAY_FIELDS = ('turn_weights', 'turn_means', 'turn_variances')
+
+
+def _seconds(stamp: TimeMsg) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stamp(t: float) -> TimeMsg:
+    ns = max(0, int(round(t * 1e9)))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _float32_array(values: np.ndarray) -> array.array:
+    """numpy -> array.array('f') without a per-element Python loop."""
+    return array.array('f', np.ascontiguousarray(values, dtype=np.float32).tobytes())
+
+
+class FsmNode(Node):
+    """Runs the exploration FSM on live topics; the geometry comes from /whisker/info."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('fsm', **kwargs)
+        defaults = FsmParams()
+        for name in _FIELD_NAMES:
+            description, limits = _FSM_PARAMETERS[name]
+            value = getattr(defaults, name)
+            descriptor = ParameterDescriptor(description=description)
+            if name in _ARRAY_FIELDS:
+                descriptor.type = ParameterType.PARAMETER_DOUBLE_ARRAY
+                value = [float(x) for x in value]
+            elif isinstance(value, int):
+                descriptor.type = ParameterType.PARAMETER_INTEGER
+                descriptor.integer_range = [
+                    IntegerRange(from_value=limits[0], to_value=limits[1], step=1)]
+            else:
+                descriptor.type = ParameterType.PARAMETER_DOUBLE
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=limits[0], to_value=limits[1], step=0.0)]
+            self.declare_parameter(name, value, descriptor)
+        self.declare_parameter('seed', 0, ParameterDescriptor(
+            description='seed of the turn-angle generator (read at start)', read_only=True,
+            type=ParameterType.PARAMETER_INTEGER,
+            integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)]))
+        self.declare_parameter('tick_rate_hz', 50.0, ParameterDescriptor(
+            description='[Hz] rate of the step-timing timer (node clock)', read_only=True,
+            type=ParameterType.PARAMETER_DOUBLE,
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0)]))
+        self.declare_parameter('cmd_rate_hz', 20.0, ParameterDescriptor(
+            description='[Hz] rate /cmd_vel is repeated at while moving', read_only=True,
+            type=ParameterType.PARAMETER_DOUBLE,
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=100.0)]))
+        self.declare_parameter('base_frame', 'base_link', ParameterDescriptor(
+            description='body frame: frame_id of transitions and observations',
+            type=ParameterType.PARAMETER_STRING))
+        self.declare_parameter('odom_frame', 'odom', ParameterDescriptor(
+            description='odometry frame expected in /odom (a mismatch is logged)',
+            type=ParameterType.PARAMETER_STRING))
+
+        try:
+            self._params = self._params_from(self._parameter_values())
+            self._params.validate()
+        except ValueError as exc:
+            raise ValueError(f'invalid FSM parameters: {exc}') from exc
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._fsm: ExplorationFsm | None = None
+        self._info: WhiskerArrayInfo | None = None
+        self._rng = np.random.default_rng(self.get_parameter('seed').value)
+        self.bad_strain_messages = 0
+        self.strain_gaps = 0
+        self.missing_samples = 0
+        self.repeated_blocks = 0
+        self.strain_blocks = 0
+        # Strain latency (node clock - last sample of a block) over the current report window.
+        self._latency_sum = 0.0
+        self._latency_max = 0.0
+        self._latency_count = 0
+        self._next_index: int | None = None
+        self._warned_odom_frame = False
+        self._stopped_command_sent = True
+
+        self._cmd_pub = self.create_publisher(Twist, '/cmd_vel', 10)
+        self._transition_pub = self.create_publisher(FsmTransition, '/fsm/transition', 50)
+        self._observation_pub = self.create_publisher(TactileObservation, '/fsm/observation', 50)
+        self.create_subscription(WhiskerArrayInfo, '/whisker/info', self._on_info, LATCHED_QOS)
+        self.create_subscription(WhiskerStrain, '/whisker/strain', self._on_strain, SENSOR_QOS)
+        self.create_subscription(Odometry, '/odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(Bumper, '/bumper', self._on_bumper, 10)
+        self.create_timer(1.0 / self.get_parameter('tick_rate_hz').value, self._on_tick)
+        self.create_timer(1.0 / self.get_parameter('cmd_rate_hz').value, self._on_cmd_timer)
+        self.create_timer(10.0, self._report)
+        self.get_logger().info('waiting for /whisker/info, /odom and /whisker/strain (STOPPED)')
+
+    # ------------------------------------------------------------------ parameters
+    def _parameter_values(self) -> dict:
+        return {name: self.get_parameter(name).value for name in _FIELD_NAMES}
+
+    @staticmethod
+    def _params_from(values: dict) -> FsmParams:
+        converted = {}
+        for name, value in values.items():
+            if name in _ARRAY_FIELDS:
+                converted[name] = tuple(float(x) for x in value)
+            else:
+                converted[name] = value
+        return FsmParams(**converted)
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        values = self._parameter_values()
+        for param in parameters:
+            if param.name not in _FIELD_NAMES:
+                continue
+            value = param.value
+            if param.name in _ARRAY_FIELDS:
+                if param.type_ != Parameter.Type.DOUBLE_ARRAY:
+                    return SetParametersResult(
+                        successful=False, reason=f'{param.name}: must be an array of doubles')
+            elif param.name == 'max_fwd2_steps':
+                if param.type_ != Parameter.Type.INTEGER:
+                    return SetParametersResult(
+                        successful=False, reason=f'{param.name}: must be an integer')
+            elif param.type_ != Parameter.Type.DOUBLE:
+                return SetParametersResult(
+                    successful=False, reason=f'{param.name}: must be a double')
+            values[param.name] = value
+        try:
+            self._params_from(values).validate()
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        if not any(p.name in _FIELD_NAMES for p in parameters):
+            return
+        self._params = self._params_from(self._parameter_values())
+        if self._fsm is not None:
+            self._fsm.set_params(self._effective_params())
+        self.get_logger().info(
+            'parameters changed: ' + ', '.join(f'{p.name}={p.value}' for p in parameters)
+            + ' (effective from the next step)')
+
+    def _effective_params(self) -> FsmParams:
+        """Parameters with the driver's contact radius when /whisker/info gives one."""
+        radius = self._info.contact_radius if self._info is not None else 0.0
+        if math.isfinite(radius) and radius > 0.0:
+            return replace(self._params, contact_radius=float(radius))
+        return self._params
+
+    # ------------------------------------------------------------------ inputs
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_info(self, msg: WhiskerArrayInfo) -> None:
+        n = len(msg.base_x)
+        arrays = (msg.base_x, msg.base_y, msg.yaw, msg.length)
+        if self._info is not None and all(
+                list(a) == list(b) for a, b in zip(arrays, (self._info.base_x, self._info.base_y,
+                                                            self._info.yaw, self._info.length),
+                                                   strict=True)) \
+                and msg.contact_radius == self._info.contact_radius:
+            return
+        try:
+            geometry = WhiskerGeometry.from_any(arrays)
+            fsm = ExplorationFsm(self._params, geometry, self._rng)
+        except ValueError as exc:
+            self.get_logger().error(f'/whisker/info rejected: {exc}')
+            return
+        if len(msg.names) not in (0, n):
+            self.get_logger().warning(f'/whisker/info has {len(msg.names)} names for {n} whiskers')
+        if self._fsm is not None:
+            self.get_logger().warning('/whisker/info changed: restarting the FSM (STOPPED)')
+            self._publish_twist(0.0, 0.0)
+        self._info = msg
+        self._fsm = fsm
+        try:
+            fsm.set_params(self._effective_params())
+        except ValueError as exc:
+            self.get_logger().warning(f'/whisker/info contact radius ignored: {exc}')
+        self._next_index = None
+        self.get_logger().info(
+            f'whisker geometry: {n} whiskers, contact radius {fsm.params.contact_radius:.3f} m')
+
+    def _strain_problem(self, msg: WhiskerStrain) -> str | None:
+        s, w = msg.num_samples, msg.num_whiskers
+        if w != self._fsm.num_whiskers:
+            return f'num_whiskers {w} but /whisker/info has {self._fsm.num_whiskers}'
+        if s < 1:
+            return 'num_samples is 0'
+        if len(msg.horizontal) != s * w or len(msg.vertical) != s * w:
+            return (f'{len(msg.horizontal)} horizontal / {len(msg.vertical)} vertical values '
+                    f'for {s} samples x {w} whiskers')
+        if len(msg.flags) not in (0, s):
+            return f'{len(msg.flags)} flags for {s} samples'
+        if not (math.isfinite(msg.sample_rate_hz) and msg.sample_rate_hz > 0.0):
+            return f'sample_rate_hz {msg.sample_rate_hz} is not > 0'
+        return None
+
+    def _on_strain(self, msg: WhiskerStrain) -> None:
+        if self._fsm is None:
+            self.get_logger().info('strain before /whisker/info: ignored',
+                                   throttle_duration_sec=5.0)
+            return
+        problem = self._strain_problem(msg)
+        if problem is not None:
+            self.bad_strain_messages += 1
+            self.get_logger().warning(
+                f'bad /whisker/strain message rejected ({self.bad_strain_messages} so far): '
+                f'{problem}', throttle_duration_sec=2.0)
+            return
+        s, w = msg.num_samples, msg.num_whiskers
+        if not self._accept_index(msg.first_sample_index, s):
+            return
+        self.strain_blocks += 1
+        horizontal = np.asarray(msg.horizontal, dtype=float).reshape(s, w)
+        vertical = np.asarray(msg.vertical, dtype=float).reshape(s, w)
+        if len(msg.flags):
+            # INTERPOLATED is "not a measurement": it must not count as "no contact" either.
+            valid = np.asarray(msg.flags, dtype=np.uint8) == WhiskerStrain.FLAG_OK
+        else:
+            valid = np.ones(s, dtype=bool)
+        t_first = _seconds(msg.header.stamp)
+        now = self._now()
+        latency = now - (t_first + (s - 1) / msg.sample_rate_hz)
+        self._latency_sum += latency
+        self._latency_max = max(self._latency_max, latency)
+        self._latency_count += 1
+        if abs(t_first - now) > 1.0:
+            self.get_logger().warning(
+                f'strain stamp {t_first:.3f} s is {t_first - now:+.3f} s from the node clock '
+                '(use_sim_time mismatch?)', throttle_duration_sec=5.0)
+        events = self._fsm.on_strain(t_first, 1.0 / msg.sample_rate_hz, horizontal, vertical,
+                                     valid)
+        events += self._fsm.tick(now)
+        self._handle(events)
+
+    def _accept_index(self, index: int, samples: int) -> bool:
+        """Count lost blocks; drop repeated or late ones (a big jump back is a restart)."""
+        expected = self._next_index
+        if expected is not None and index != expected:
+            if index > expected:
+                self.strain_gaps += 1
+                self.missing_samples += index - expected
+                self.get_logger().warning(
+                    f'strain gap: {index - expected} samples lost ({self.strain_gaps} gaps)',
+                    throttle_duration_sec=2.0)
+            elif expected - index <= 50 * samples:
+                self.repeated_blocks += 1
+                self.get_logger().warning(
+                    f'repeated or late strain block {index} (expected {expected}) dropped',
+                    throttle_duration_sec=2.0)
+                return False
+            else:
+                self.get_logger().info(f'strain stream restarted at sample {index}')
+        self._next_index = index + samples
+        return True
+
+    def _on_odom(self, msg: Odometry) -> None:
+        if self._fsm is None:
+            return
+        frame = self.get_parameter('odom_frame').value
+        if msg.header.frame_id and msg.header.frame_id != frame and not self._warned_odom_frame:
+            self._warned_odom_frame = True
+            self.get_logger().warning(
+                f'/odom is in frame "{msg.header.frame_id}", expected "{frame}"')
+        p = msg.pose.pose.position
+        q = msg.pose.pose.orientation
+        try:
+            self._fsm.on_odom(_seconds(msg.header.stamp), p.x, p.y,
+                              quaternion_to_yaw(q.x, q.y, q.z, q.w))
+        except ValueError as exc:
+            self.get_logger().warning(f'/odom rejected: {exc}', throttle_duration_sec=2.0)
+
+    def _on_bumper(self, msg: Bumper) -> None:
+        if self._fsm is None:
+            return
+        t = _seconds(msg.header.stamp)
+        if t <= 0.0:
+            t = self._now()
+        self._handle(self._fsm.on_bump(t, msg.left or msg.right or msg.wheel_drop))
+
+    def _on_tick(self) -> None:
+        if self._fsm is not None:
+            self._handle(self._fsm.tick(self._now()))
+
+    def _report(self) -> None:
+        """Periodic health line: blocks, losses, and how late strain arrives."""
+        if self._latency_count == 0:
+            return
+        mean = self._latency_sum / self._latency_count
+        self.get_logger().info(
+            f'strain: {self.strain_blocks} blocks, {self.strain_gaps} gaps '
+            f'({self.missing_samples} samples), {self.repeated_blocks} repeated, '
+            f'{self.bad_strain_messages} bad; latency mean {mean * 1e3:.1f} ms, '
+            f'max {self._latency_max * 1e3:.1f} ms (timeout '
+            f'{self._params.strain_timeout_s * 1e3:.0f} ms)')
+        self._latency_sum = 0.0
+        self._latency_max = 0.0
+        self._latency_count = 0
+
+    def _on_cmd_timer(self) -> None:
+        if self._fsm is not None and self._fsm.state != FsmState.STOPPED:
+            command = self._fsm.command
+            self._publish_twist(command.linear, command.angular)
+
+    # ------------------------------------------------------------------ outputs
+    def _handle(self, events: list[Event]) -> None:
+        for event in events:
+            if isinstance(event, Command):
+                self._publish_twist(event.linear, event.angular)
+            elif isinstance(event, Transition):
+                self._publish_transition(event)
+            elif isinstance(event, Observation):
+                self._publish_observation(event)
+
+    def _publish_twist(self, linear: float, angular: float) -> None:
+        twist = Twist()
+        twist.linear.x = float(linear)
+        twist.angular.z = float(angular)
+        self._cmd_pub.publish(twist)
+
+    def publish_stop(self) -> None:
+        """Zero velocity, e.g. on shutdown (only while the context is still valid)."""
+        try:
+            self._publish_twist(0.0, 0.0)
+        except Exception as exc:  # noqa: BLE001 (context may already be gone)
+            self.get_logger().warning(f'could not publish the stop command: {exc}')
+
+    def _publish_transition(self, event: Transition) -> None:
+        msg = FsmTransition()
+        msg.header.stamp = _stamp(event.t)
+        msg.header.frame_id = self.get_parameter('base_frame').value
+        msg.previous_state = int(event.previous)
+        msg.state = int(event.state)
+        msg.previous_state_name = event.previous.name
+        msg.state_name = event.state.name
+        msg.step = max(0, event.step)
+        msg.reason = event.reason
+        msg.contact = [bool(c) for c in event.contact]
+        msg.strain_magnitude = _float32_array(event.strain_magnitude)
+        self._transition_pub.publish(msg)
+        text = f'{event.previous.name} -> {event.state.name} (step {event.step}): {event.reason}'
+        if event.state == FsmState.STOPPED:
+            self.get_logger().warning(text)
+        elif event.state != event.previous:
+            self.get_logger().info(text)
+
+    def _publish_observation(self, obs: Observation) -> None:
+        info = self._info
+        msg = TactileObservation()
+        msg.header.stamp = _stamp(obs.t)
+        msg.header.frame_id = self.get_parameter('base_frame').value
+        msg.step = max(0, obs.step)
+        msg.state = int(obs.state)
+        msg.state_name = obs.state.name
+        msg.delta_trans = float(obs.delta_trans)
+        msg.delta_rot = float(obs.delta_rot)
+        msg.odom_pose.position.x = float(obs.odom_pose[0])
+        msg.odom_pose.position.y = float(obs.odom_pose[1])
+        _, _, qz, qw = yaw_to_quaternion(float(obs.odom_pose[2]))
+        msg.odom_pose.orientation.z = qz
+        msg.odom_pose.orientation.w = qw
+        msg.sensing = [bool(x) for x in obs.sensing]
+        msg.contact = [bool(x) for x in obs.contact]
+        msg.radial_distance = _float32_array(obs.radial_distance)
+        msg.contact_point = [Point(x=float(x), y=float(y), z=0.0) for x, y in obs.contact_point]
+        msg.whisker_base_x = info.base_x
+        msg.whisker_base_y = info.base_y
+        msg.whisker_yaw = info.yaw
+        msg.whisker_length = info.length
+        msg.has_first_contact = bool(obs.has_first_contact)
+        msg.first_contact_point = Point(x=float(obs.first_contact_point[0]),
+                                        y=float(obs.first_contact_point[1]), z=0.0)
+        msg.angle_source = int(obs.angle_source)
+        msg.surface_angle = float(obs.surface_angle)
+        msg.surface_point = Point(x=float(obs.surface_point[0]),
+                                  y=float(obs.surface_point[1]), z=0.0)
+        msg.strain_window_samples = int(obs.strain_window.shape[0])
+        msg.strain_window = _float32_array(obs.strain_window.reshape(-1))
+        self._observation_pub.publish(msg)
+
+
+def _make_executor():
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # older rclpy: the default executor
+        return rclpy.executors.SingleThreadedExecutor()
+    return EventsExecutor()
+
+
+def main(args=None) -> None:
+    """Spin until SIGINT/SIGTERM, then publish a zero Twist while the context is still valid.
+
+    rclpy's own signal handler shuts the context down before any of our code runs again, after
+    which nothing can be published; so signals only set a flag here. The EventsExecutor is spun
+    with spin_once(timeout) because its spin() without a timeout neither returns on a signal nor
+    runs Python timers reliably in this rclpy (7.1.5), and busy-waits.
+    """
+    stop_requested = []
+
+    def _request_stop(signum, frame) -> None:
+        stop_requested.append(signum)
+
+    node = None
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, _request_stop)
+        signal.signal(signal.SIGTERM, _request_stop)
+        node = FsmNode()
+        executor = _make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop_requested:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.publish_stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,42 @@
+# Parameters of the `mapper` node (whisker_slam/mapper_node.py): particle-filter tactile SLAM
+# after Fox et al. 2012, II-D (filter, eq. 1-2), II-E (blob mapping, eq. 3) and III (eq. 6).
+# Defaults here equal those in the code. "read-only" parameters can only be set at start-up.
+mapper:
+  ros__parameters:
+    # --- particle filter (II-D) ---
+    num_particles: 100          # particles (paper: 100); 1..20000; read-only
+    seed: 0                     # filter random generator seed; -1 draws one (logged); read-only
+    trans_noise: 0.05           # motion sd per translation, fraction of |delta_trans|; 0..1
+    rot_noise: 0.05             # motion sd per rotation, fraction of |delta_rot|; 0..1
+    trans_noise_floor: 0.001    # [m] smallest translation sd of any step
+    rot_noise_floor: 0.005      # [rad] smallest rotation sd of any step (heading noise of runs)
+    segments: 5                 # shaft points of the eq. 2 whisker likelihood (paper: 5)
+    likelihood_floor: 0.001     # lower bound of one whisker's likelihood (robustness)
+    # --- mapping (II-E) ---
+    mapping_method: blob        # 'blob' (eq. 3); the II-F/II-G edge mappers are not here yet
+    blob_sigma: 0.033           # [m] sd of the contact blob (3 sigma = 2 cells of 0.05 m)
+    blob_contact_occupancy: 0.8 # contact blob centre occupancy, in [0.5, 1)
+    blob_free_sigma: 0.05       # [m] sd of the blob at the centre of a non-contacting shaft
+    blob_free_occupancy: 0.4    # its centre occupancy, in (0, 0.5]; 0.5 switches it off
+    blob_contact_shaft_occupancy: 0.4  # centre occupancy of a blob half-way along a contacting
+                                       # shaft (free up to the contact); 0.5 = off (paper)
+    blob_body_sigma: 0.0825     # [m] sd of the robot body blob (body radius 0.165 m / 2)
+    blob_body_occupancy: 0.35   # its centre occupancy, in (0, 0.5]; 0.5 switches it off
+    blob_log_odds_limit: 5.0    # clamp of every cell's log-odds (p within 0.0067..0.9933)
+    # --- frames (REP-105) ---
+    map_frame: map              # frame of /map, /particles, /estimated_pose (the arena frame)
+    odom_frame: odom            # frame of TactileObservation.odom_pose (informational)
+    base_frame: base_link       # frame the observations are given in (checked, warns once)
+    # --- start and ground truth ---
+    initial_pose: [-0.2, -0.1, 0.0]  # [m, m, rad] known start in the map frame (start_pose of
+                                     # arena paper_1m25); read-only
+    ground_truth_arena: ''      # arena name or file (create_base.arena) for /mapper/evaluation;
+                                # '' = no evaluation. Live changes reload it.
+    # --- map grid (II-D: 50 x 50 cells of 50 mm, centred on the arena); all read-only ---
+    grid_width: 50              # [cells]
+    grid_height: 50             # [cells]
+    grid_resolution: 0.05       # [m] per cell
+    grid_origin_x: -1.25        # [m] map frame x of the grid's lower-left corner
+    grid_origin_y: -1.25        # [m] map frame y of the grid's lower-left corner
+    # --- logging ---
+    log_every_n: 10             # one status line (ESS, errors) every N updates; 0 = never

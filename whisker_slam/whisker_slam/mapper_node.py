@@ -1,0 +1,450 @@
+"""`mapper`: the particle-filter SLAM node (paper II-D, II-E, III).
+
+Each /fsm/observation runs one ParticleFilter update; the node then publishes the best particle's
+map (/map, transient_local so late subscribers get it), the particle cloud (/particles), the
+weighted mean pose with covariance (/estimated_pose) and, with a ground-truth arena configured,
+the eq. 6 evaluation (/mapper/evaluation). The filter's map frame is the arena frame: every
+particle starts at the known `initial_pose`, as in the paper.
+"""
+
+from __future__ import annotations
+
+import array
+from collections import deque
+import math
+
+from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
+from create_base.grid import GridSpec
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from whisker_msgs.msg import MapEvaluation, TactileObservation
+from whisker_slam.evaluation import blank_map_error, map_error, pose_error, random_map_error
+from whisker_slam.mapping import BlobMapper, BlobParams, MappingMethod
+from whisker_slam.observation import Observation
+from whisker_slam.occupancy import map_metadata, probabilities_to_grid
+from whisker_slam.particle_filter import FilterParams, ParticleFilter
+
+MAPPING_METHODS = ('blob',)
+# How many ground-truth poses are kept to match observation stamps (the sim publishes ~50 Hz).
+_GROUND_TRUTH_BUFFER = 500
+
+_FLOAT, _INT, _STR, _FLOATS = 'float', 'int', 'str', 'floats'
+
+# name: (kind, default, description, (min, max) or None, read_only)
+PARAMETERS = {
+    'num_particles': (_INT, 100, 'particles in the filter (paper: 100)', (1, 20000), True),
+    'seed': (_INT, 0, 'seed of the filter random generator; -1 draws one from the OS '
+             '(logged)', (-1, 2147483647), True),
+    'trans_noise': (_FLOAT, 0.05, 'motion model sd of a translation, fraction of it',
+                    (0.0, 1.0), False),
+    'rot_noise': (_FLOAT, 0.05, 'motion model sd of a rotation, fraction of it', (0.0, 1.0),
+                  False),
+    'trans_noise_floor': (_FLOAT, 0.001, '[m] smallest translation sd of a step', (0.0, 0.1),
+                          False),
+    'rot_noise_floor': (_FLOAT, 0.005, '[rad] smallest rotation sd of a step', (0.0, 0.5),
+                        False),
+    'segments': (_INT, 5, 'shaft points of the eq. 2 whisker likelihood (paper: 5)', (1, 50),
+                 False),
+    'likelihood_floor': (_FLOAT, 1e-3, 'lower bound of one whisker likelihood', (1e-9, 0.5),
+                         False),
+    'mapping_method': (_STR, 'blob', 'map fusion method: blob (paper II-E)', None, False),
+    'blob_sigma': (_FLOAT, 0.033, '[m] sd of the contact blob (eq. 3)', (0.005, 0.5), False),
+    'blob_contact_occupancy': (_FLOAT, 0.8, 'contact blob centre occupancy, > 0.5',
+                               (0.5, 0.999), False),
+    'blob_free_sigma': (_FLOAT, 0.05, '[m] sd of the free-shaft blob', (0.005, 0.5), False),
+    'blob_free_occupancy': (_FLOAT, 0.4, 'free-shaft blob centre occupancy, < 0.5 (0.5 = off)',
+                            (0.001, 0.5), False),
+    'blob_contact_shaft_occupancy': (_FLOAT, 0.4, 'centre occupancy of the blob half-way to a '
+                                     'contact, < 0.5 (0.5 = off)', (0.001, 0.5), False),
+    'blob_body_sigma': (_FLOAT, 0.0825, '[m] sd of the robot body blob', (0.005, 0.5), False),
+    'blob_body_occupancy': (_FLOAT, 0.35, 'robot body blob centre occupancy, < 0.5 (0.5 = off)',
+                            (0.001, 0.5), False),
+    'blob_log_odds_limit': (_FLOAT, 5.0, 'clamp of every cell log-odds', (0.1, 20.0), False),
+    'map_frame': (_STR, 'map', 'frame of the maps and poses (the arena frame)', None, False),
+    'odom_frame': (_STR, 'odom', 'odometry frame of TactileObservation.odom_pose (not '
+                   're-published: no tf here)', None, False),
+    'base_frame': (_STR, 'base_link', 'robot body frame the observations are given in', None,
+                   False),
+    'initial_pose': (_FLOATS, [-0.2, -0.1, 0.0], '[m, m, rad] known start pose x, y, yaw in '
+                     'the map frame; every particle starts there', None, True),
+    'ground_truth_arena': (_STR, '', 'arena name or file for /mapper/evaluation ("" = none)',
+                           None, False),
+    'grid_width': (_INT, 50, '[cells] map width', (1, 2000), True),
+    'grid_height': (_INT, 50, '[cells] map height', (1, 2000), True),
+    'grid_resolution': (_FLOAT, 0.05, '[m] cell size', (0.001, 1.0), True),
+    'grid_origin_x': (_FLOAT, -1.25, '[m] map frame x of the grid corner', (-1000.0, 1000.0),
+                      True),
+    'grid_origin_y': (_FLOAT, -1.25, '[m] map frame y of the grid corner', (-1000.0, 1000.0),
+                      True),
+    'log_every_n': (_INT, 10, 'log one status line every N updates (0 = never)', (0, 1000000),
+                    False),
+}
+
+
+def _descriptor(name: str) -> ParameterDescriptor:
+    kind, _, text, bounds, read_only = PARAMETERS[name]
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if bounds is not None and kind == _FLOAT:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
+    elif bounds is not None and kind == _INT:
+        descriptor.integer_range = [
+            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
+    return descriptor
+
+
+def _check_value(name: str, value) -> str | None:
+    """Reason to refuse `value` for parameter `name`, or None."""
+    kind, _, _, bounds, _ = PARAMETERS[name]
+    if kind == _FLOAT:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number, got {value!r}'
+        if not math.isfinite(value):
+            return f'{name} must be finite, got {value}'
+    elif kind == _INT:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'{name} must be an integer, got {value!r}'
+    elif kind == _STR:
+        if not isinstance(value, str):
+            return f'{name} must be a string, got {value!r}'
+    elif kind == _FLOATS:
+        values = list(value) if value is not None else []
+        if len(values) != 3 or not all(math.isfinite(float(v)) for v in values):
+            return f'{name} must be 3 finite numbers [x, y, yaw], got {values!r}'
+    if bounds is not None and not (bounds[0] <= value <= bounds[1]):
+        return f'{name} = {value} is outside [{bounds[0]}, {bounds[1]}]'
+    if name == 'mapping_method' and value not in MAPPING_METHODS:
+        return (f'mapping_method {value!r} is not available (the edge and template mappers of '
+                f'II-F/II-G are not implemented yet); use one of {list(MAPPING_METHODS)}')
+    if name.endswith('_frame') and not value.strip():
+        return f'{name} must not be empty'
+    return None
+
+
+def filter_params_from(values: dict) -> FilterParams:
+    return FilterParams(
+        num_particles=values['num_particles'], trans_noise=values['trans_noise'],
+        rot_noise=values['rot_noise'], trans_noise_floor=values['trans_noise_floor'],
+        rot_noise_floor=values['rot_noise_floor'], segments=values['segments'],
+        likelihood_floor=values['likelihood_floor'])
+
+
+def blob_params_from(values: dict) -> BlobParams:
+    return BlobParams(
+        sigma=values['blob_sigma'], contact_occupancy=values['blob_contact_occupancy'],
+        free_sigma=values['blob_free_sigma'], free_occupancy=values['blob_free_occupancy'],
+        contact_shaft_occupancy=values['blob_contact_shaft_occupancy'],
+        body_sigma=values['blob_body_sigma'], body_occupancy=values['blob_body_occupancy'],
+        log_odds_limit=values['blob_log_odds_limit'])
+
+
+def make_mapping_method(values: dict) -> MappingMethod:
+    if values['mapping_method'] == 'blob':
+        return BlobMapper(blob_params_from(values))
+    raise ValueError(f'unknown mapping method {values["mapping_method"]!r}')
+
+
+def grid_spec_from(values: dict) -> GridSpec:
+    return GridSpec(width=values['grid_width'], height=values['grid_height'],
+                    resolution=values['grid_resolution'], origin_x=values['grid_origin_x'],
+                    origin_y=values['grid_origin_y'])
+
+
+def stamp_seconds(stamp) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def observation_from_msg(msg: TactileObservation) -> Observation:
+    """Convert (not yet validate) a TactileObservation; ValueError on a malformed window."""
+    samples = int(msg.strain_window_samples)
+    window = np.asarray(msg.strain_window, dtype=float)
+    if samples == 0:
+        if window.size:
+            raise ValueError(f'strain_window has {window.size} values but 0 samples')
+        window = window.reshape(0, 0)
+    else:
+        if window.size % samples:
+            raise ValueError(
+                f'strain_window of {window.size} values does not split into {samples} samples')
+        window = window.reshape(samples, -1)
+    return Observation(
+        delta_trans=msg.delta_trans, delta_rot=msg.delta_rot,
+        sensing=np.asarray(msg.sensing, dtype=bool), contact=np.asarray(msg.contact, dtype=bool),
+        radial_distance=np.asarray(msg.radial_distance, dtype=float),
+        base_x=np.asarray(msg.whisker_base_x, dtype=float),
+        base_y=np.asarray(msg.whisker_base_y, dtype=float),
+        yaw=np.asarray(msg.whisker_yaw, dtype=float),
+        length=np.asarray(msg.whisker_length, dtype=float),
+        step=int(msg.step), state=int(msg.state), stamp=stamp_seconds(msg.header.stamp),
+        has_first_contact=bool(msg.has_first_contact),
+        first_contact_point=np.array([msg.first_contact_point.x, msg.first_contact_point.y]),
+        angle_source=int(msg.angle_source), surface_angle=float(msg.surface_angle),
+        surface_point=np.array([msg.surface_point.x, msg.surface_point.y]),
+        strain_window=window)
+
+
+def _pose_msg(x: float, y: float, yaw: float) -> Pose:
+    pose = Pose()
+    pose.position.x = float(x)
+    pose.position.y = float(y)
+    _, _, pose.orientation.z, pose.orientation.w = yaw_to_quaternion(float(yaw))
+    return pose
+
+
+class MapperNode(Node):
+    """Thin adapter: TactileObservation -> ParticleFilter.update -> map, cloud, pose, score."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('mapper', **kwargs)
+        self.updates = 0
+        self.dropped_observations = 0
+        self._filter: ParticleFilter | None = None
+        self._values = {name: spec[1] for name, spec in PARAMETERS.items()}
+        self._ground_truth: np.ndarray | None = None
+        self._baselines = (math.nan, math.nan)
+        self._truth_poses: deque[tuple[float, np.ndarray]] = deque(maxlen=_GROUND_TRUTH_BUFFER)
+        self._warned_frames: set[str] = set()
+        # Registered before declaring so that overrides are validated too.
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        try:
+            for name, (kind, default, _, _, _) in PARAMETERS.items():
+                value = [float(v) for v in default] if kind == _FLOATS else default
+                self.declare_parameter(name, value, _descriptor(name))
+        except ParameterException:
+            self.destroy_node()         # the caller never gets this node to destroy
+            raise
+        values = self._values
+        seed = values['seed']
+        if seed < 0:
+            seed = int(np.random.SeedSequence().entropy % (2 ** 31))
+            self.get_logger().info(f'seed -1: drew seed {seed}')
+        self._grid = grid_spec_from(values)
+        self._filter = ParticleFilter(filter_params_from(values), self._grid,
+                                      make_mapping_method(values), np.random.default_rng(seed),
+                                      initial_pose=values['initial_pose'])
+        self._baseline_rng = np.random.default_rng(seed + 1)
+        if values['ground_truth_arena']:
+            try:
+                self._load_ground_truth(values['ground_truth_arena'])
+            except (OSError, ValueError, ImportError) as exc:
+                self.get_logger().error(f'no evaluation: {exc}')
+
+        map_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._map_pub = self.create_publisher(OccupancyGrid, '/map', map_qos)
+        self._particles_pub = self.create_publisher(PoseArray, '/particles', 5)
+        self._pose_pub = self.create_publisher(PoseWithCovarianceStamped, '/estimated_pose', 10)
+        self._evaluation_pub = self.create_publisher(MapEvaluation, '/mapper/evaluation', 10)
+        self.create_subscription(TactileObservation, '/fsm/observation', self._on_observation,
+                                 50)
+        self.create_subscription(PoseStamped, '/ground_truth/pose', self._on_truth_pose, 100)
+        self._publish_map(self.get_clock().now().to_msg())
+        self.get_logger().info(
+            f'mapper: {values["num_particles"]} particles, {values["mapping_method"]} mapping, '
+            f'{self._grid.width}x{self._grid.height} cells of {self._grid.resolution} m, '
+            f'start {values["initial_pose"]}, ground truth '
+            f'{values["ground_truth_arena"] or "none"}')
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        candidate = dict(self._values)
+        for param in params:
+            if param.name not in PARAMETERS:
+                continue
+            value = param.value
+            if PARAMETERS[param.name][0] == _FLOATS and value is not None:
+                value = [float(v) for v in value]
+            reason = _check_value(param.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            candidate[param.name] = value
+        try:
+            filter_params = filter_params_from(candidate)
+            mapping_method = make_mapping_method(candidate)
+            grid_spec_from(candidate)
+        except ValueError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if self._filter is not None:
+            arena = candidate['ground_truth_arena']
+            if arena != self._values['ground_truth_arena']:
+                try:
+                    self._load_ground_truth(arena)
+                except (OSError, ValueError, ImportError) as exc:
+                    return SetParametersResult(successful=False,
+                                               reason=f'cannot load arena {arena!r}: {exc}')
+            self._filter.params = filter_params
+            self._filter.mapping_method = mapping_method
+        self._values = candidate
+        return SetParametersResult(successful=True)
+
+    def _load_ground_truth(self, arena_name: str) -> None:
+        if not arena_name:
+            self._ground_truth = None
+            self._baselines = (math.nan, math.nan)
+            return
+        from create_base.arena import ground_truth_grid, load_arena
+        gt = ground_truth_grid(load_arena(arena_name), self._grid, smoothed=True)
+        # The baselines do not depend on the map, so they are drawn once per ground truth.
+        self._baselines = (random_map_error(gt, self._baseline_rng), blank_map_error(gt))
+        self._ground_truth = gt
+        self.get_logger().info(
+            f'ground truth {arena_name!r}: random-map error {self._baselines[0]:.3f}, '
+            f'blank-map error {self._baselines[1]:.3f}')
+
+    # -- inputs --------------------------------------------------------------------------------
+
+    def _on_truth_pose(self, msg: PoseStamped) -> None:
+        q = msg.pose.orientation
+        pose = np.array([msg.pose.position.x, msg.pose.position.y,
+                         float(quaternion_to_yaw(q.x, q.y, q.z, q.w))])
+        if not np.all(np.isfinite(pose)):
+            self.get_logger().warn('ignoring a non-finite ground-truth pose',
+                                   throttle_duration_sec=5.0)
+            return
+        self._warn_frame('ground truth', msg.header.frame_id, self._values['map_frame'])
+        self._truth_poses.append((stamp_seconds(msg.header.stamp), pose))
+
+    def _warn_frame(self, what: str, got: str, expected: str) -> None:
+        if got and got != expected and what not in self._warned_frames:
+            self._warned_frames.add(what)
+            self.get_logger().warn(f'{what} is in frame {got!r}, expected {expected!r}')
+
+    def _on_observation(self, msg: TactileObservation) -> None:
+        try:
+            obs = observation_from_msg(msg).validate()
+            result = self._filter.update(obs)
+        except ValueError as exc:
+            self.dropped_observations += 1
+            self.get_logger().warn(
+                f'dropped observation of step {msg.step} ({self.dropped_observations} so far): '
+                f'{exc}')
+            return
+        self._warn_frame('observation', msg.header.frame_id, self._values['base_frame'])
+        self.updates += 1
+        stamp = msg.header.stamp
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            stamp = self.get_clock().now().to_msg()
+        self._publish_map(stamp)
+        self._publish_particles(stamp)
+        mean = self._publish_estimate(stamp)
+        evaluation = self._publish_evaluation(stamp, obs.stamp, mean, result.ess)
+        every = self._values['log_every_n']
+        if every and self.updates % every == 0:
+            line = (f'update {self.updates} (step {msg.step}): ESS {result.ess:.1f}/'
+                    f'{self._filter.num_particles}, {result.unique_parents} parents kept, '
+                    f'pose ({mean[0]:.3f}, {mean[1]:.3f}, {mean[2]:.3f})')
+            if evaluation is not None:
+                line += (f', map error {evaluation.map_error:.3f} (random '
+                         f'{evaluation.random_map_error:.3f}, blank '
+                         f'{evaluation.blank_map_error:.3f}), pose error '
+                         f'{evaluation.pose_error_m:.3f} m / '
+                         f'{evaluation.heading_error_rad:.3f} rad')
+            self.get_logger().info(line)
+
+    # -- outputs -------------------------------------------------------------------------------
+
+    def _publish_map(self, stamp) -> None:
+        f = self._filter
+        msg = OccupancyGrid()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._values['map_frame']
+        meta = map_metadata(self._grid)
+        msg.info.map_load_time = stamp
+        msg.info.resolution = meta.resolution
+        msg.info.width = meta.width
+        msg.info.height = meta.height
+        msg.info.origin.position.x = meta.origin_x
+        msg.info.origin.position.y = meta.origin_y
+        msg.info.origin.orientation.w = 1.0
+        data = probabilities_to_grid(f.probabilities(), f.explored())
+        msg.data = array.array('b', data.tobytes())
+        self._map_pub.publish(msg)
+
+    def _publish_particles(self, stamp) -> None:
+        msg = PoseArray()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._values['map_frame']
+        msg.poses = [_pose_msg(x, y, yaw) for x, y, yaw in self._filter.poses.tolist()]
+        self._particles_pub.publish(msg)
+
+    def _publish_estimate(self, stamp) -> np.ndarray:
+        mean = self._filter.mean_pose()
+        cov = self._filter.pose_covariance()
+        msg = PoseWithCovarianceStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._values['map_frame']
+        msg.pose.pose = _pose_msg(*mean)
+        full = np.zeros((6, 6))
+        keep = [0, 1, 5]                       # x, y, yaw of (x, y, z, roll, pitch, yaw)
+        full[np.ix_(keep, keep)] = cov
+        msg.pose.covariance = full.reshape(-1).tolist()
+        self._pose_pub.publish(msg)
+        return mean
+
+    def _truth_at(self, t: float) -> np.ndarray | None:
+        if not self._truth_poses:
+            return None
+        if t <= 0.0:
+            return self._truth_poses[-1][1]
+        times = np.fromiter((s for s, _ in self._truth_poses), dtype=float)
+        return self._truth_poses[int(np.argmin(np.abs(times - t)))][1]
+
+    def _publish_evaluation(self, stamp, obs_time: float, mean: np.ndarray,
+                            ess: float) -> MapEvaluation | None:
+        if self._ground_truth is None:
+            return None
+        f = self._filter
+        msg = MapEvaluation()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._values['map_frame']
+        msg.step = self.updates
+        msg.map_error = map_error(f.probabilities(), self._ground_truth, f.explored())
+        msg.random_map_error, msg.blank_map_error = (float(v) for v in self._baselines)
+        truth = self._truth_at(obs_time)
+        if truth is None:
+            msg.pose_error_m = msg.heading_error_rad = math.nan
+        else:
+            msg.pose_error_m, msg.heading_error_rad = pose_error(mean, truth)
+        msg.effective_sample_size = float(ess)
+        self._evaluation_pub.publish(msg)
+        return msg
+
+    @property
+    def particle_filter(self) -> ParticleFilter:
+        return self._filter
+
+
+def main(args=None) -> None:
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = MapperNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterException as exc:
+        # A refused parameter override at start-up: say which and stop rather than run wrong.
+        rclpy.logging.get_logger('mapper').fatal(f'invalid parameter: {exc}')
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
