@@ -16,7 +16,7 @@ sim_base:
     # Seed of the odometry noise generator (-1 = fresh random seed). Read-only.
     seed: 0
     # Simulation ticks per simulated second (Hz, 10..2000). Read-only.
-    tick_rate_hz: 200
+    tick_rate_hz: 100
     # Simulated seconds per wall-clock second (0.1..50); only with publish_clock. Live.
     real_time_factor: 1.0
     # true: this node owns simulated time and publishes /clock (start the other nodes with
@@ -24,6 +24,12 @@ sim_base:
     publish_clock: true
     # Stop when /cmd_vel has been silent this long, simulated seconds (s, 0 = never). Live.
     cmd_vel_timeout_s: 0.5
+    # Pacing (only with publish_clock): simulated time waits for the whisker strain stream on
+    # pace_topic ('' = free-running; read-only) and never runs more than max_lead_s (s, live)
+    # ahead of its latest sample; after pace_timeout_s wall seconds of silence it runs free.
+    pace_topic: /whisker/strain
+    max_lead_s: 0.05
+    pace_timeout_s: 2.0
     # Frames (REP-105). Read-only.
     map_frame: map
     odom_frame: odom

@@ -7,11 +7,18 @@ clock: a wall-clock timer at tick_rate_hz * real_time_factor advances simulated 
 1 / tick_rate_hz per tick and publishes /clock; every message carries that simulated time.
 Without it, simulated time is the node's own clock (wall time, or an external /clock with
 use_sim_time).
+
+Pacing: simulated time never runs more than `max_lead_s` ahead of the whisker strain stream
+(`pace_topic`). On a loaded machine the whole graph then slows down together instead of the
+base driving on while the strain that should stop it is still being computed, which keeps a
+trial's physics the same whatever the machine's speed. If the stream stays silent for
+`pace_timeout_s` of wall time (no whisker simulator running), the clock runs free again.
 """
 
 from __future__ import annotations
 
 import math
+import signal
 
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
@@ -28,15 +35,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from create_base.arena import ArenaError, load_arena
 from create_base.diff_drive import CreateModel, DiffDriveSim, OdometryIntegrator, OdometryNoise
 from create_base.geometry import yaw_to_quaternion
-from whisker_msgs.msg import Bumper
+from whisker_msgs.msg import Bumper, WhiskerStrain
 
 BUMPER_PERIOD_S = 0.1          # the bumper is republished at 10 Hz (sim time) besides changes
 MAX_CATCH_UP_TICKS = 5         # ticks one timer callback may run to make up for a late timer
+STARTUP_PACE_FACTOR = 5.0      # pace_timeout_s is this much longer until strain first arrives
 MAX_LAG_S = 0.5                # wall-time lag after which the sim stops trying to catch up
 UNUSED_COVARIANCE = 1e6        # variance of the unused 3-D components (z, roll, pitch)
 TWIST_VARIANCE_FLOOR = 1e-6    # (m/s)^2, (rad/s)^2: odometry of a standing robot is not perfect
@@ -44,6 +53,7 @@ TWIST_VARIANCE_FLOOR = 1e-6    # (m/s)^2, (rad/s)^2: odometry of a standing robo
 _NOISE_RANGE = FloatingPointRange(from_value=0.0, to_value=0.5, step=0.0)
 _RTF_RANGE = FloatingPointRange(from_value=0.1, to_value=50.0, step=0.0)
 _TIMEOUT_RANGE = FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)
+_LEAD_RANGE = FloatingPointRange(from_value=0.005, to_value=10.0, step=0.0)
 
 
 def _sec_nsec(t_ns: int) -> tuple[int, int]:
@@ -80,6 +90,9 @@ class SimBaseNode(Node):
         self.map_frame = gp('map_frame').value
         self.odom_frame = gp('odom_frame').value
         self.base_frame = gp('base_frame').value
+        self.pace_topic = gp('pace_topic').value
+        self.max_lead_ns = round(gp('max_lead_s').value * 1e9)
+        self.pace_timeout_s = float(gp('pace_timeout_s').value)
 
         # Command and time state. Simulated time starts at 0 when this node owns the clock.
         self._command = (0.0, 0.0)
@@ -91,6 +104,9 @@ class SimBaseNode(Node):
         self._bumper_state = (False, False)
         self._last_bumper_ns: int | None = None
         self._error_count = 0
+        self._paced_until_ns = 0                   # end of the latest strain block seen
+        self._gated_since_ns: int | None = None    # steady time the clock started waiting
+        self._free_running = False
 
         self.clock_pub = self.create_publisher(
             ClockMsg, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -99,6 +115,10 @@ class SimBaseNode(Node):
             Odometry, '/odom', QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.bumper_pub = self.create_publisher(Bumper, '/bumper', 10)
         self.create_subscription(Twist, '/cmd_vel', self._on_cmd_vel, 10)
+        if self.publish_clock and self.pace_topic:
+            self.create_subscription(
+                WhiskerStrain, self.pace_topic, self._on_pace_message,
+                QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
         self._init_messages()
 
         if self.publish_clock:
@@ -141,7 +161,7 @@ class SimBaseNode(Node):
         self.declare_parameter('seed', 0, desc(
             'seed of the odometry noise generator; -1 = a fresh random seed', True,
             integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('tick_rate_hz', 200, desc(
+        self.declare_parameter('tick_rate_hz', 100, desc(
             'simulation ticks per simulated second (Hz)', True,
             integer_range=[IntegerRange(from_value=10, to_value=2000, step=1)]))
         self.declare_parameter('real_time_factor', 1.0, desc(
@@ -153,6 +173,15 @@ class SimBaseNode(Node):
         self.declare_parameter('cmd_vel_timeout_s', 0.5, desc(
             'stop when /cmd_vel has been silent this long, simulated seconds (s); 0 = never',
             floating_point_range=[_TIMEOUT_RANGE]))
+        self.declare_parameter('pace_topic', '/whisker/strain', desc(
+            'whisker strain topic that simulated time waits for (only with publish_clock); '
+            "'' = free-running clock", True))
+        self.declare_parameter('max_lead_s', 0.05, desc(
+            'how far simulated time may run ahead of the latest strain sample (s)',
+            floating_point_range=[_LEAD_RANGE]))
+        self.declare_parameter('pace_timeout_s', 2.0, desc(
+            'wall seconds without strain after which the clock runs free (s)',
+            floating_point_range=[_TIMEOUT_RANGE]))
         self.declare_parameter('map_frame', 'map', desc('frame of /ground_truth/pose', True))
         self.declare_parameter('odom_frame', 'odom', desc('frame of /odom', True))
         self.declare_parameter('base_frame', 'base_link', desc('child frame of /odom', True))
@@ -160,7 +189,8 @@ class SimBaseNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         ranges = {'odom_trans_noise': _NOISE_RANGE, 'odom_rot_noise': _NOISE_RANGE,
-                  'real_time_factor': _RTF_RANGE, 'cmd_vel_timeout_s': _TIMEOUT_RANGE}
+                  'real_time_factor': _RTF_RANGE, 'cmd_vel_timeout_s': _TIMEOUT_RANGE,
+                  'max_lead_s': _LEAD_RANGE, 'pace_timeout_s': _TIMEOUT_RANGE}
         updates: dict[str, float] = {}
         for p in params:
             if p.name in ranges:
@@ -184,6 +214,10 @@ class SimBaseNode(Node):
             self.noise.rot_fraction = updates['odom_rot_noise']
         if 'cmd_vel_timeout_s' in updates:
             self.cmd_vel_timeout_s = updates['cmd_vel_timeout_s']
+        if 'max_lead_s' in updates:
+            self.max_lead_ns = round(updates['max_lead_s'] * 1e9)
+        if 'pace_timeout_s' in updates:
+            self.pace_timeout_s = updates['pace_timeout_s']
         if 'real_time_factor' in updates:
             self.real_time_factor = updates['real_time_factor']
             if self.publish_clock:
@@ -205,6 +239,40 @@ class SimBaseNode(Node):
         self._last_cmd_ns = self._now_ns()
         if self._stopped_by_watchdog and (v != 0.0 or w != 0.0):
             self._stopped_by_watchdog = False
+
+    def _on_pace_message(self, msg: WhiskerStrain) -> None:
+        if msg.sample_rate_hz <= 0.0 or not math.isfinite(msg.sample_rate_hz):
+            return
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        end_ns = stamp_ns + round(msg.num_samples * 1e9 / msg.sample_rate_hz)
+        self._paced_until_ns = max(self._paced_until_ns, end_ns)
+        self._gated_since_ns = None
+        if self._free_running:
+            self._free_running = False
+            self.get_logger().info(f'{self.pace_topic} is back: simulated time follows it again')
+
+    def _pace_timeout_ns(self) -> float:
+        """Silence tolerated before the clock runs free; longer before the first block, since
+        the whisker simulator must first discover this node (seconds on a loaded machine)."""
+        factor = STARTUP_PACE_FACTOR if self._paced_until_ns == 0 else 1.0
+        return self.pace_timeout_s * factor * 1e9
+
+    def _clock_may_advance(self) -> bool:
+        """Whether one more tick keeps simulated time within max_lead_s of the strain stream."""
+        if not self.pace_topic or self._free_running:
+            return True
+        if self._sim_ns + self.tick_period_ns <= self._paced_until_ns + self.max_lead_ns:
+            return True
+        now_ns = self._steady.now().nanoseconds
+        if self._gated_since_ns is None:
+            self._gated_since_ns = now_ns
+        elif now_ns - self._gated_since_ns > self._pace_timeout_ns():
+            self._free_running = True
+            self.get_logger().warn(
+                f'no {self.pace_topic} for {self.pace_timeout_s} s of wall time: simulated '
+                'time runs free (is a whisker simulator or driver running?)')
+            return True
+        return False
 
     def _now_ns(self) -> int:
         if self.publish_clock:
@@ -242,6 +310,9 @@ class SimBaseNode(Node):
             self._reset_pacing()
             due = 1
         for _ in range(min(max(due, 1), MAX_CATCH_UP_TICKS)):
+            if not self._clock_may_advance():
+                self._reset_pacing()   # resume at the normal rate, without a burst
+                return
             self._sim_ns += self.tick_period_ns
             self._pace_ticks += 1
             self._tick(self._sim_ns, self.tick_period_ns * 1e-9)
@@ -350,25 +421,32 @@ class SimBaseNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Spin until SIGINT/SIGTERM.
+
+    Signals only set a flag (rclpy's own handler would raise KeyboardInterrupt inside a tick
+    callback). The events executor runs this node's 100 * rtf Hz timer at about a third of the
+    CPU of the default executor (2.9 % vs 7.1 % at rtf 1), and only it keeps up at rtf 4; its
+    spin() neither fired this timer nor returned on a signal here (rclpy 7.1, Jazzy), so
+    spin_once() with a timeout is looped instead.
+    """
+    stop_requested: list[int] = []
     node = None
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        signal.signal(signal.SIGINT, lambda signum, _frame: stop_requested.append(signum))
+        signal.signal(signal.SIGTERM, lambda signum, _frame: stop_requested.append(signum))
         try:
             node = SimBaseNode()
         except (ArenaError, ValueError, rclpy.exceptions.ParameterException) as exc:
             rclpy.logging.get_logger('sim_base').fatal(f'cannot start: {exc}')
             return 1
-        # The events executor runs this node's 200 * rtf Hz timer at about a third of the CPU
-        # of the default executor (2.9 % vs 7.1 % at rtf 1), and only it keeps up at rtf 4.
-        # Its spin() neither fired this timer nor returned on Ctrl-C here (rclpy 7.1, Jazzy),
-        # so spin_once() with a timeout is looped instead.
         try:
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
         except ImportError:
             executor = rclpy.executors.SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop_requested:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

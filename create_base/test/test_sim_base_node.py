@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from whisker_msgs.msg import Bumper
+from whisker_msgs.msg import Bumper, WhiskerStrain
 
 DOMAIN_ID = 11
 RTF = 4.0
@@ -34,8 +34,10 @@ class Harness:
 
     def __init__(self, ctx, overrides: list[Parameter]) -> None:
         self.ctx = ctx
+        # No whisker simulator here: the clock runs free unless a test paces it.
         self.sim = SimBaseNode(context=ctx, parameter_overrides=[
-            Parameter('real_time_factor', value=RTF), *overrides])
+            Parameter('real_time_factor', value=RTF), Parameter('pace_topic', value=''),
+            *overrides])
         self.probe = Node('probe', context=ctx)
         self.poses: list[PoseStamped] = []
         self.odoms: list[Odometry] = []
@@ -100,7 +102,10 @@ def make(ctx):
 
 
 def test_drives_at_commanded_speed_in_sim_time(make):
-    h = make(Parameter('odom_trans_noise', value=0.0), Parameter('odom_rot_noise', value=0.0))
+    # A long watchdog: this test measures speed, and a loaded machine may delay the probe's
+    # commands by more than the default 0.5 s of simulated time.
+    h = make(Parameter('odom_trans_noise', value=0.0), Parameter('odom_rot_noise', value=0.0),
+             Parameter('cmd_vel_timeout_s', value=5.0))
     # Wait for discovery, then drive at 0.1 m/s for 1.5 s of simulated time.
     assert h.spin_until(lambda: len(h.poses) > 5 and len(h.clocks) > 5, 10.0)
     drive = h.drive(0.1, 0.0)
@@ -127,12 +132,12 @@ def test_drives_at_commanded_speed_in_sim_time(make):
     assert h.odoms[0].pose.pose.position.x == pytest.approx(0.0, abs=1e-3)  # starts at 0
     assert o1.pose.pose.position.x == pytest.approx(
         last.pose.position.x - h.sim.arena.start_pose[0], abs=0.02)
-    # /clock ticks by exactly 1/200 s and messages carry that time.
+    # /clock ticks by exactly 1/100 s (tick_rate_hz) and messages carry that time.
     clock_ns = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in h.clocks])
     steps = np.diff(clock_ns)
     assert np.all(steps > 0)
-    assert np.median(steps) == 5_000_000
-    assert np.all(steps % 5_000_000 == 0)
+    assert np.median(steps) == 10_000_000
+    assert np.all(steps % 10_000_000 == 0)
     clock_set = set(clock_ns.tolist())
     pose_ns = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in h.poses[-20:]]
     assert sum(t in clock_set for t in pose_ns) >= 15       # best-effort /clock may drop some
@@ -204,7 +209,7 @@ def test_invalid_parameters_refused(make):
                               Parameter('real_time_factor', value=2.0)])
     assert all(r.successful for r in ok)
     assert node.noise.trans_fraction == 0.1
-    assert node.timer.timer_period_ns == round(1e9 / 400.0)
+    assert node.timer.timer_period_ns == round(1e9 / (node.tick_rate_hz * 2.0))
 
 
 def test_bad_arena_and_start_pose_refused(ctx):
@@ -237,3 +242,33 @@ def test_use_sim_time_on_the_clock_owner_is_harmless(make):
     h = make(Parameter('use_sim_time', value=True))
     assert h.spin_until(lambda: h.sim_time() > 0.5, 10.0)
     assert len(h.clocks) > 10
+
+
+def test_clock_waits_for_the_strain_stream_then_runs_free(make) -> None:
+    """Pacing: sim time stays within max_lead_s of the strain stream, and runs free after a
+    pace_timeout_s of silence."""
+    h = make(Parameter('pace_topic', value='/whisker/strain'),
+             Parameter('max_lead_s', value=0.05), Parameter('pace_timeout_s', value=1.0))
+    strain_pub = h.probe.create_publisher(
+        WhiskerStrain, '/whisker/strain',
+        QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def publish_block_up_to(t_end: float) -> None:
+        msg = WhiskerStrain()
+        msg.sample_rate_hz = 2000.0
+        msg.num_samples = 20
+        start = t_end - 0.01
+        msg.header.stamp.sec = int(start)
+        msg.header.stamp.nanosec = round((start - int(start)) * 1e9)
+        strain_pub.publish(msg)
+
+    # Without any strain the clock may only reach max_lead_s.
+    h.spin_until(lambda: False, wall_timeout=0.5)
+    assert 0.0 < h.sim_time() <= 0.05 + 1e-9
+    # Strain up to 0.3 s releases the clock up to 0.35 s and no further.
+    publish_block_up_to(0.3)
+    assert h.spin_until(lambda: h.sim_time() >= 0.35 - 1e-9, wall_timeout=3.0)
+    h.spin_until(lambda: False, wall_timeout=0.4)
+    assert h.sim_time() <= 0.35 + 1e-9
+    # A silent stream for longer than pace_timeout_s: the clock runs free.
+    assert h.spin_until(lambda: h.sim_time() > 1.0, wall_timeout=4.0)

@@ -33,8 +33,11 @@ sim_whiskers:
     vibration_frequency_hz: 45.0           # [Hz] body vibration band, above the paper's 17 Hz
     vibration_per_speed: 300.0             # [microstrain rms per m/s] of robot speed
     noise_std: 3.0                         # [microstrain] white sensor noise sd
-    # [s] longest gap between ground-truth poses that is interpolated; longer resets the sim.
-    max_pose_gap: 0.5
+    contact_stride: 4                      # [samples] contact geometry every 4th sample (2 ms),
+                                           # held in between; 1 = every sample (more CPU)
+    # [s] longest gap between ground-truth poses that is interpolated (lost messages); a longer
+    # one resets the simulation.
+    max_pose_gap: 2.0
     # Seed of the noise generator; -1 draws one from the OS and logs it (read-only).
     seed: 0
     # Frames: strain/info header frame, and the frame ground-truth poses must be in.

@@ -17,7 +17,7 @@ from whisker_driver.sim_whiskers_node import SimWhiskersNode
 from whisker_msgs.msg import WhiskerArrayInfo, WhiskerStrain
 
 NS = 1_000_000_000
-POSE_PERIOD_NS = 5_000_000   # 200 Hz, as sim_base
+POSE_PERIOD_NS = 5_000_000   # 200 Hz poses (sim_base sends 100 Hz; any rate works)
 T0_NS = 10 * NS
 
 STRAIN_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
@@ -167,6 +167,18 @@ def test_restart_bad_input_and_parameters(graph):
     assert [m.first_sample_index for m in received] == list(range(0, 600, 20))
     after = received[20]
     assert after.header.stamp.sec == 1 and after.header.stamp.nanosec == 500_000
+
+    # A gap of lost poses is interpolated over (no reset, every sample produced); a gap
+    # longer than max_pose_gap resets.
+    gap = restart[-1] + np.array([NS // 2, NS // 2 + POSE_PERIOD_NS])
+    stream(executor, sim, probe, received, gap, np.zeros(2))
+    assert sim.resets == 1 and sim.next_sample_index == 600 + 1000
+    far = gap[-1] + np.array([3 * NS, 3 * NS + 4 * POSE_PERIOD_NS])
+    stream(executor, sim, probe, received, far, np.zeros(2))
+    # The reset flushed the 10 samples queued before it as a short block.
+    assert sim.resets == 2 and sim.next_sample_index == 1600 + 10 + 40
+    assert [m.num_samples for m in received[-3:]] == [10, 20, 20]
+    restart = far[-1:]
 
     # Parameters: validated, read-only refused, live ones applied.
     results = sim.set_parameters([Parameter('noise_std', value=-1.0)])

@@ -198,19 +198,38 @@ def test_flat_wall_at_shallow_angle_gives_tip_contact():
 
 
 # ------------------------------------------------------------------------------ blocks, state
-def test_blocks_give_the_same_result_as_one_call():
-    t, poses = drive(wall_pose(60.0, 0.30), 0.05, 1.0)
-    whole = make_sim(params=StrainSimParams(), seed=7).simulate(t, poses)
+@pytest.mark.parametrize('stride', [1, 4])
+def test_blocks_give_the_same_result_as_one_call(stride):
+    t, poses = drive(wall_pose(60.0, 0.30), 0.05, 1.0, t0=0.0123)
+    whole = make_sim(params=StrainSimParams(contact_stride=stride), seed=7).simulate(t, poses)
     assert whole.contact.any()
-    sim = make_sim(params=StrainSimParams(), seed=7)
+    sim = make_sim(params=StrainSimParams(contact_stride=stride), seed=7)
     parts = []
-    edges = [0, 1, 8, 28, 361, 700, 1500, t.size]
+    edges = [0, 1, 8, 9, 10, 28, 361, 700, 1500, t.size]
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         parts.append(sim.simulate(t[a:b], poses[a:b]))
     for field in ('horizontal', 'vertical', 'horizontal_static', 'vertical_static'):
         joined = np.concatenate([getattr(p, field) for p in parts])
         np.testing.assert_allclose(joined, getattr(whole, field), rtol=1e-9, atol=1e-9)
     np.testing.assert_array_equal(np.concatenate([p.contact for p in parts]), whole.contact)
+
+
+def test_contact_stride_holds_key_samples_and_barely_changes_the_output():
+    t, poses = drive(wall_pose(60.0, 0.30), 0.05, 1.5)
+    exact = make_sim(params=quiet(contact_stride=1)).simulate(t, poses)
+    strided = make_sim(params=quiet(contact_stride=4)).simulate(t, poses)
+    assert exact.contact.any()
+    ticks = np.round(t * RATE).astype(int)
+    key = ticks % 4 == 0
+    key[0] = True
+    np.testing.assert_allclose(strided.horizontal_static[key], exact.horizontal_static[key])
+    np.testing.assert_array_equal(strided.contact[key], exact.contact[key])
+    # Between key samples the last key value is held.
+    held = np.maximum.accumulate(np.where(key, np.arange(t.size), 0))
+    np.testing.assert_array_equal(strided.horizontal_static, exact.horizontal_static[held])
+    peak = np.abs(exact.horizontal).max()
+    assert np.abs(strided.horizontal - exact.horizontal).max() < 0.03 * peak
+    assert np.abs(strided.vertical - exact.vertical).max() < 0.03 * np.abs(exact.vertical).max()
 
 
 def test_dynamics_ring_at_the_natural_frequency_after_release():
@@ -268,3 +287,42 @@ def test_bad_input_is_refused_and_reset_allows_restart():
         StrainSimParams(sample_rate_hz=60.0)
     with pytest.raises(ValueError, match='finite'):
         StrainSimParams(elevation_deg=float('nan'))
+    with pytest.raises(ValueError, match='contact_stride'):
+        StrainSimParams(contact_stride=0)
+
+
+def _reference_exit(arena, origins, directions, hops=6, eps=1e-7):
+    """Exit distance by repeated Arena.raycast hops, checking is_solid past each boundary."""
+    out = np.full(len(origins), np.inf)
+    for i, (o, d) in enumerate(zip(origins, directions, strict=True)):
+        total = 0.0
+        for _ in range(hops):
+            hit = float(arena.raycast(o + total * d, d, 100.0))
+            if not np.isfinite(hit):
+                break
+            total += hit + eps
+            if not arena.is_solid(o + total * d):
+                out[i] = total - eps
+                break
+    return out
+
+
+@pytest.mark.parametrize('name', ['paper_1m25', 'open_2m5'])
+def test_exit_distance_matches_repeated_ray_casts(name):
+    from whisker_driver.strain_sim import _SolidRegion
+    arena = load_arena(name)
+    rng = np.random.default_rng(11)
+    lo, hi = arena.outer_bounds[:2] - 0.05, arena.outer_bounds[2:] + 0.05
+    points = rng.uniform(lo, hi, (4000, 2))
+    origins = points[arena.is_solid(points)][:300]
+    angle = rng.uniform(0.0, 2 * np.pi, len(origins))
+    directions = np.column_stack((np.cos(angle), np.sin(angle)))
+    fast = _SolidRegion(arena.bounds, arena.obstacles).exit_distance(origins, directions)
+    slow = _reference_exit(arena, origins, directions)
+    assert np.isfinite(fast).sum() > 50 and np.isinf(fast).sum() > 50
+    np.testing.assert_array_equal(np.isfinite(fast), np.isfinite(slow))
+    finite = np.isfinite(fast)
+    np.testing.assert_allclose(fast[finite], slow[finite], atol=1e-6)
+    # Leaving at the reported distance lands in free space.
+    beyond = origins[finite] + (fast[finite] + 1e-6)[:, None] * directions[finite]
+    assert not arena.is_solid(beyond).any()

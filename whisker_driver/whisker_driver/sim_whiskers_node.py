@@ -1,14 +1,15 @@
 """`sim_whiskers`: the simulated whisker array (paper II-A) as a ROS node.
 
-Subscribes the ground-truth pose of the robot (`/ground_truth/pose`, map frame, ~200 Hz of sim
+Subscribes the ground-truth pose of the robot (`/ground_truth/pose`, map frame, ~100 Hz of sim
 time from sim_base), samples it at exact multiples of 1 / sample_rate_hz of its stamps by linear
 interpolation between consecutive messages, runs `strain_sim.WhiskerArraySim` on those samples
 and publishes `/whisker/strain` in blocks of `samples_per_message` samples (100 Hz by default),
 with contiguous `first_sample_index`. `/whisker/info` (transient_local) carries the geometry.
 
-A pose stamped earlier than the previous one (sim restart) or after a gap longer than
-`max_pose_gap` resets the simulation state; the stream's sample index keeps counting so that
-subscribers never see a repeated index.
+Gaps of up to `max_pose_gap` between poses (lost messages) are interpolated over, with a
+warning. A pose stamped earlier than the previous one (sim restart), or after a longer gap,
+resets the simulation state; the stream's sample index keeps counting so that subscribers never
+see a repeated index.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from whisker_msgs.msg import WhiskerArrayInfo, WhiskerStrain
 
 _FLOAT, _INT, _STR, _FLOATS, _STRS = 'float', 'int', 'str', 'floats', 'strs'
 _NS = 1_000_000_000
+_LOST_POSE_GAP = 0.05  # [s] a pose gap this long means lost messages (sim_base sends 100 Hz)
 
 _DEFAULT = default_array()
 _SIM = StrainSimParams()
@@ -88,8 +90,11 @@ PARAMETERS = {
                             'vibration amplitude per robot speed', (0.0, 1e5), False),
     'noise_std': (_FLOAT, _SIM.noise_std, '[microstrain] white sensor noise sd', (0.0, 1e4),
                   False),
-    'max_pose_gap': (_FLOAT, 0.5, '[s] longest gap between poses that is interpolated; a longer '
-                     'one resets the simulation', (0.001, 60.0), False),
+    'contact_stride': (_INT, _SIM.contact_stride, '[samples] contact geometry computed every '
+                       'n-th sample and held in between (1 = every sample; saves CPU)', (1, 50),
+                       False),
+    'max_pose_gap': (_FLOAT, 2.0, '[s] longest gap between poses that is interpolated (lost '
+                     'messages); a longer one resets the simulation', (0.001, 60.0), False),
     'seed': (_INT, 0, 'seed of the noise generator; -1 draws one from the OS (logged)',
              (-1, 2147483647), True),
     'base_frame': (_STR, 'base_link', 'robot body frame (strain and info header frame_id)',
@@ -101,7 +106,7 @@ PARAMETERS = {
 # Live parameters forwarded to StrainSimParams under the same name.
 _SIM_KEYS = ('elevation_deg', 'friction_coefficient', 'max_deflection_ratio', 'max_strain',
              'natural_frequency_hz', 'damping_ratio', 'vibration_frequency_hz',
-             'vibration_per_speed', 'noise_std')
+             'vibration_per_speed', 'noise_std', 'contact_stride')
 
 
 def _descriptor(name: str) -> ParameterDescriptor:
@@ -380,6 +385,10 @@ class SimWhiskersNode(Node):
         if gap > self._values['max_pose_gap']:
             self._restart(stamp_ns, pose, f'{gap:.3f} s without a ground-truth pose')
             return
+        if gap > _LOST_POSE_GAP:
+            self.get_logger().warn(
+                f'interpolating over {gap:.3f} s without a ground-truth pose (lost messages: '
+                'is this node keeping up?)', throttle_duration_sec=5.0)
         last_tick = math.floor(stamp_ns * self._rate / _NS + 1e-9)
         if last_tick >= self._next_tick:
             self._interpolate(np.arange(self._next_tick, last_tick + 1), stamp_ns, pose)
@@ -435,6 +444,10 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy can fail to take a message when Ctrl-C shuts the context down mid-take.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -6,9 +6,12 @@ microstrain, plus the ground truth of the contacts. The model, per sample and wh
 
 1. Quasi-static unilateral contact (horizontal plane). The resting shaft is discretised into the
    beam's nodes s_j (`beam.TaperedWhisker`, 28 by default) and placed in the map frame. For every
-   node inside a solid we ray-cast along +n and -n, the shaft's left and right normals, to find
+   node inside a solid we cast rays along +n and -n, the shaft's left and right normals, to find
    the lateral distance p_j(sigma) it must move to leave the solid (0 outside; inf when that side
-   never clears within the ray range). A whisker can only be pushed, so it takes the
+   never clears: the ray leaves the arena bounds still in solid). The solid is everything
+   outside the arena bounds plus the convex obstacles; touching solids count as one, so a node
+   inside an obstacle that stands against a wall cannot escape through the wall. A whisker can
+   only be pushed, so it takes the
    single-point-load configuration of least elastic energy that clears every node: a load at
    node a on side sigma needs the deflection delta = max_j p_j(sigma) / phi_a(s_j) at a, and
    costs delta^2 / (2 C(a)); we take the minimum over (a, sigma). A flat wall met at a shallow
@@ -59,8 +62,9 @@ the same result as one call with the same seed.
 
 Cost: with `contact_stride` n > 1 the contact geometry (steps 1-3) is evaluated only on every
 n-th sample of the absolute sample grid and held in between (the robot moves ~0.1 mm in 2 ms),
-while the dynamics, vibration and noise still run at every sample. Whiskers whose base stays farther than their length (+ a margin) from every boundary
-segment throughout a call, and is not inside a solid, are skipped without ray casts.
+while the dynamics, vibration and noise still run at every sample. Whiskers whose base stays
+farther than their length (+ a margin) from every boundary segment throughout a call, and is not
+inside a solid, are skipped without ray casts.
 """
 
 from __future__ import annotations
@@ -100,7 +104,7 @@ class StrainSimParams:
     noise_std: float = 3.0                  # [microstrain] white sensor noise
     max_strain: float = 3000.0              # [microstrain] quasi-static saturation per channel
     reach_margin: float = 0.005             # [m] slack of the skip test
-    contact_stride: int = 1                 # [samples] contact geometry every n-th sample
+    contact_stride: int = 4                 # [samples] contact geometry every n-th sample
 
     _POSITIVE = ('sample_rate_hz', 'friction_velocity_scale', 'min_lateral_cosine',
                  'max_deflection_ratio', 'natural_frequency_hz', 'damping_ratio',
@@ -311,7 +315,6 @@ class WhiskerArraySim:
         w = self.whisker
         scale = geometry.length / w.length                        # (W,)
         self._node_s = scale[:, None] * w.s[None, :]              # (W, N) [m]
-        self._nodes_body = geometry.points_at(self._node_s)        # (W, N, 2)
         # Beam quantities per whisker (a scaled beam keeps phi; C scales as L^3, k as 1/L^2).
         self._compliance = w.compliance[None, :] * scale[:, None] ** 3       # (W, N)
         self._strain_per_m = w.strain_per_deflection[None, :] / scale[:, None] ** 2

@@ -593,3 +593,29 @@ def test_late_strain_keeps_the_robot_stopped_without_flapping():
     stops = [e for e in events if isinstance(e, Transition) and e.state == S.STOPPED]
     assert len(stops) == 1 and 'old' in stops[0].reason
     assert fsm.command == Command(0.0, 0.0)
+
+
+def test_back_is_never_cut_short_by_safety():
+    # ABORT at 0.2; during BACK whisker 2 rises past safety: BACK still lasts its 0.5 s.
+    world = _abort_then_back(extra=[(2, 0.4, 0.45, 1.5 * SAFETY)])
+    world.run(1.0)
+    back = first(world.events, Transition, state=S.BACK)
+    turn = first(world.events, Transition, state=S.TURN)
+    assert turn.t - back.t == pytest.approx(0.5, abs=world.block * PERIOD + 1e-9)
+    assert turn.reason.startswith('BACK step done')
+    assert [t.state for t in world.transitions()].count(S.ABORT) == 1
+
+
+def test_turn_safety_needs_the_strain_to_fall_clearly_below_first():
+    seed = 11
+    angle = float(sample_turn_angles(FsmParams(), np.random.default_rng(seed), 1)[0])
+    # Whisker 0 rings around the threshold (1.05 / 0.9 x) until 1.0 s: never 0.8 x below, so
+    # the turn is not cut short; then it drops to 0 and at 1.1 s jumps past safety: cut.
+    # It starts during BACK, so the turn begins with the whisker near the threshold.
+    ringing = [(0, 0.6 + k * 0.02, 0.61 + k * 0.02, 1.05 * SAFETY) for k in range(20)]
+    ringing += [(0, 0.61 + k * 0.02, 0.62 + k * 0.02, 0.9 * SAFETY) for k in range(20)]
+    world = _abort_then_back(seed=seed, extra=ringing + [(0, 1.10025, 99.0, 1.2 * SAFETY)])
+    world.run(1.3)
+    assert abs(angle) / 0.3 > 0.6  # the turn would last past 1.3 s
+    end = next(t for t in world.transitions() if t.previous == S.TURN)
+    assert end.t == pytest.approx(1.1005, abs=1e-9) and 'TURN cut short' in end.reason

@@ -21,10 +21,13 @@ Reading of the paper where it is terse, and additions beyond it:
   BACK step (which has no observation) and of a step cut short by STOPPED is folded into the next
   report instead of being lost: for BACK + TURN, ``delta_trans`` is the reverse distance and
   ``delta_rot`` the turn, in that order, which is exactly the (translate, then rotate) model.
-* Safety during BACK or TURN ends that motion early and moves on to the next state (BACK -> TURN,
-  TURN -> FWD_1). There it only fires on a whisker whose strain was below the safety threshold at
-  some moment of the step (a rising edge): a whisker still bent past the threshold when the
-  escape starts must not cut the escape short, or a stuck whisker would loop the FSM.
+* BACK always runs its full step: it is the escape from a strain past the safety threshold, and
+  ending it early on that strain (tried first) left the robot pinned against walls in the
+  closed loop with whisker_driver's simulator, cycling ABORT -> BACK -> TURN -> FWD_1 within
+  milliseconds. Safety during TURN ends the turn early (TURN -> FWD_1, with its observation),
+  but only on a rising edge: for a whisker whose strain was below 0.8 x the safety threshold at
+  some moment of the turn, so a whisker still bent (or ringing) near the threshold when the turn
+  starts does not end it at once.
 * A bump (or wheel drop) in FWD_1 or FWD_2 is an ABORT; a bumper still pressed when a forward
   step starts aborts it at once. Bumps during BACK and TURN are ignored (the bumper faces
   forward and turning on the spot does not push into anything).
@@ -83,6 +86,7 @@ class AngleSource(enum.IntEnum):
 
 
 _CLOCK_JUMP_BACK_S = 1.0  # [s] an input this far before the latest one means the clock reset
+_SAFETY_REARM = 0.8       # in TURN, safety re-arms once a strain falls below this x threshold
 
 
 @dataclass(frozen=True)
@@ -400,7 +404,7 @@ class ExplorationFsm:
         with np.errstate(invalid='ignore'):
             contact = ok & (magnitude > self._params.contact_threshold)
             safety = ok & (magnitude > self._params.safety_threshold)
-            below_safety = ok & (magnitude <= self._params.safety_threshold)
+            below_safety = ok & (magnitude < _SAFETY_REARM * self._params.safety_threshold)
 
         events: list[Event] = []
         self._check_timeout(events, t_first)
@@ -462,9 +466,11 @@ class ExplorationFsm:
         if end <= i:
             return None, ''
         state = self._state
+        if state == FsmState.BACK:
+            return None, ''  # the escape itself: only time ends it
         seg_safety = safety[i:end]
-        if state in (FsmState.BACK, FsmState.TURN):
-            # Rising edge only: armed once the whisker has been below the threshold.
+        if state == FsmState.TURN:
+            # Rising edge only: armed once the whisker has been clearly below the threshold.
             armed_after = self._safety_armed | np.logical_or.accumulate(
                 below_safety[i:end], axis=0)
             armed_before = np.vstack((self._safety_armed[None, :], armed_after[:-1]))
@@ -525,8 +531,6 @@ class ExplorationFsm:
             else:
                 target = FsmState.HIT_1 if state == FsmState.FWD_1 else FsmState.HIT_2
             self._end_forward(events, t, target, reason, contact, magnitude)
-        elif state == FsmState.BACK:
-            self._start_turn(events, t, 'BACK cut short: ' + reason, contact, magnitude)
         elif state == FsmState.TURN:
             self._end_turn(events, t, 'TURN cut short: ' + reason, contact, magnitude)
 
@@ -549,7 +553,7 @@ class ExplorationFsm:
                 self._start_motion(events, t, FsmState.FWD_2, 'FWD_2 step done', contact,
                                    magnitude)
         elif state == FsmState.BACK:
-            self._start_turn(events, t, 'BACK step done', contact, magnitude)
+            self._start_motion(events, t, FsmState.TURN, 'BACK step done', contact, magnitude)
         elif state == FsmState.TURN:
             self._end_turn(events, t, 'TURN done', contact, magnitude)
 
@@ -571,10 +575,6 @@ class ExplorationFsm:
         self._forget_hit1()
         self._start_motion(events, t, FsmState.BACK, 'reverse away from the contact',
                            contact, magnitude)
-
-    def _start_turn(self, events: list[Event], t: float, reason: str, contact: np.ndarray,
-                    magnitude: np.ndarray) -> None:
-        self._start_motion(events, t, FsmState.TURN, reason, contact, magnitude)
 
     def _end_turn(self, events: list[Event], t: float, reason: str, contact: np.ndarray,
                   magnitude: np.ndarray) -> None:
@@ -606,9 +606,9 @@ class ExplorationFsm:
             linear = {FsmState.FWD_1: p.fwd1_speed, FsmState.FWD_2: p.fwd2_speed,
                       FsmState.BACK: -p.back_speed}[state]
         self._step_end_t = t + duration
-        if state in (FsmState.BACK, FsmState.TURN):
+        if state == FsmState.TURN:
             with np.errstate(invalid='ignore'):
-                self._safety_armed = ~(self._last_magnitude > p.safety_threshold)
+                self._safety_armed = ~(self._last_magnitude >= _SAFETY_REARM * p.safety_threshold)
         if state == FsmState.FWD_2:
             self._fwd2_steps += 1
         elif state == FsmState.FWD_1:

@@ -8,7 +8,8 @@ uint32 step                       # FSM step index (increasing; gaps are BACK st
 uint8 state                       # FsmTransition state code the step ended in (FWD_1, HIT_1, ...)
 string state_name
 
-# Odometry over the step: the body moved delta_trans along its heading and turned delta_rot.
+# Odometry since the previous observation (so it includes the BACK step, which sends none):
+# the body moved delta_trans along its heading, then turned delta_rot.
 float64 delta_trans               # [m] signed translation, forward positive
 float64 delta_rot                 # [rad] rotation, anticlockwise positive, in (-pi, pi]
 geometry_msgs/Pose odom_pose      # odometry pose at the end of the step, in the odom frame

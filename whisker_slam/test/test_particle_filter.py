@@ -130,12 +130,13 @@ def test_motion_model_mean_and_spread():
     turn = sample_motion(start, 0.0, 1.0, params, rng)
     assert turn[:, 2].mean() == pytest.approx(1.0, abs=1e-3)
     assert turn[:, 2].std() == pytest.approx(0.05, rel=0.03)
-    assert np.hypot(turn[:, 0], turn[:, 1]).mean() == pytest.approx(
+    assert np.abs(turn[:, 0]).mean() == pytest.approx(
         0.001 * math.sqrt(2 / math.pi), rel=0.03)                    # |N(0, floor)|
-    # Rotate half, translate, rotate half: the move goes along the mid heading.
-    both = sample_motion(start, 0.2, math.pi / 2, params, rng)
-    assert both[:, 0].mean() == pytest.approx(0.2 * math.cos(math.pi / 4), abs=2e-3)
-    assert both[:, 1].mean() == pytest.approx(0.2 * math.sin(math.pi / 4), abs=2e-3)
+    assert np.all(turn[:, 1] == 0.0)
+    # Translate, then rotate (BACK's reverse, then TURN): the move goes along the old heading.
+    both = sample_motion(start, -0.2, math.pi / 2, params, rng)
+    assert both[:, 0].mean() == pytest.approx(-0.2, abs=2e-3)
+    assert np.abs(both[:, 1]).max() == 0.0
     assert both[:, 2].mean() == pytest.approx(math.pi / 2, abs=2e-3)
     backwards = sample_motion(np.array([[0.0, 0.0, math.pi]]).repeat(1000, 0), -0.1, 0.0,
                               params, rng)

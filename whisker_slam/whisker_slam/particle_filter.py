@@ -87,22 +87,22 @@ def sample_motion(poses: np.ndarray, delta_trans: float, delta_rot: float,
                   params: FilterParams, rng: np.random.Generator) -> np.ndarray:
     """Draw new poses (N, 3) from the odometry motion model.
 
-    Rotate by half the (noisy) turn, translate, rotate the other half. The translation has sd
-    max(trans_noise |delta_trans|, trans_noise_floor); the whole turn has sd max(rot_noise
-    |delta_rot|, rot_noise_floor), split evenly between the two independent half turns.
+    Translate along the current heading, then turn: the order in which the FSM reports motion
+    (an observation after TURN carries the BACK step's reverse distance and then the turn), and
+    exact for the FSM's pure straight and pure turning steps. The translation has sd
+    max(trans_noise |delta_trans|, trans_noise_floor), the turn sd max(rot_noise |delta_rot|,
+    rot_noise_floor); straight motion also drifts in heading by the rotation floor.
     """
     n = poses.shape[0]
     sd_trans = max(params.trans_noise * abs(delta_trans), params.trans_noise_floor)
-    sd_half = max(params.rot_noise * abs(delta_rot), params.rot_noise_floor) / math.sqrt(2.0)
-    noise = rng.standard_normal((3, n))
-    rot1 = 0.5 * delta_rot + sd_half * noise[0]
-    trans = delta_trans + sd_trans * noise[1]
-    rot2 = 0.5 * delta_rot + sd_half * noise[2]
-    heading = poses[:, 2] + rot1
+    sd_rot = max(params.rot_noise * abs(delta_rot), params.rot_noise_floor)
+    noise = rng.standard_normal((2, n))
+    trans = delta_trans + sd_trans * noise[0]
+    rot = delta_rot + sd_rot * noise[1]
     out = np.empty_like(poses)
-    out[:, 0] = poses[:, 0] + trans * np.cos(heading)
-    out[:, 1] = poses[:, 1] + trans * np.sin(heading)
-    out[:, 2] = wrap_angle(heading + rot2)
+    out[:, 0] = poses[:, 0] + trans * np.cos(poses[:, 2])
+    out[:, 1] = poses[:, 1] + trans * np.sin(poses[:, 2])
+    out[:, 2] = wrap_angle(poses[:, 2] + rot)
     return out
 
 

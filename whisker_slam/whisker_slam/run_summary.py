@@ -133,7 +133,10 @@ def summarize_run(run_dir: Path, arena_name: str, grid: GridSpec = GridSpec(),
         save_map_png(run_dir / 'map.png', prob, explored, gt)
     est, tru = match_poses(np.asarray(estimates).reshape(-1, 4), np.asarray(truth).reshape(-1, 4))
     summary['pose_samples'] = len(est)
-    summary['pose_rmse_m'] = float(pose_rmse(est, tru)) if len(est) else float('nan')
+    if len(est):
+        summary['pose_rmse_m'], summary['heading_rmse_rad'] = pose_rmse(est, tru)
+    else:
+        summary['pose_rmse_m'] = summary['heading_rmse_rad'] = float('nan')
     if len(est):
         final = np.hypot(*(est[-1, :2] - tru[-1, :2]))
         summary['final_pose_error_m'] = float(final)

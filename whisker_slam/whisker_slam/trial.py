@@ -155,6 +155,35 @@ def free_domain_id(seed: int) -> int:
     return 100 + (os.getpid() * 7 + seed) % 100
 
 
+def wait_for_nodes(domain_id: int, names: list[str], graph: Graph,
+                   timeout_s: float = 60.0) -> None:
+    """Block until every named node is visible in the ROS graph."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node('trial_startup', context=ctx)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while True:
+            missing = set(names) - set(node.get_node_names())
+            if not missing:
+                return
+            if graph.dead():
+                raise RuntimeError(f'node(s) {graph.dead()} exited during start-up; see '
+                                   f'{graph.run_dir / "logs"}')
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'node(s) {sorted(missing)} did not appear within '
+                                   f'{timeout_s:.0f} s')
+            time.sleep(0.2)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    # Discovery of the endpoints lags the node names a little.
+    time.sleep(1.0)
+
+
 def wait_for_sim_time(cfg: TrialConfig, graph: Graph, wall_limit_s: float) -> float:
     """Follow /clock until the trial's duration, printing progress; returns the sim time."""
     import rclpy
@@ -232,7 +261,8 @@ def run_trial(cfg: TrialConfig, nodes: tuple[str, ...] = NODES_START_ORDER) -> d
     try:
         for node in nodes:
             if node == 'sim_base':
-                time.sleep(2.0)  # let the others subscribe before the clock starts
+                # Start the clock only once everyone listens, so the run starts at t = 0.
+                wait_for_nodes(cfg.domain_id, [n for n in nodes if n != 'sim_base'], graph)
             graph.start(node)
         wall_limit = 120.0 + 4.0 * cfg.duration_s / cfg.real_time_factor
         sim_end = wait_for_sim_time(cfg, graph, wall_limit)
