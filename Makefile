@@ -1,12 +1,12 @@
 # Whisker tactile SLAM on ROS 2 Jazzy. The two commands a user needs:
 #   make demo   set up when needed (venv + colcon build), then one full paper trial over DDS
 #   make test   set up when needed, then lint and the whole test suite
-# Options: make demo METHOD=blob SEED=1 DURATION=360 RTF=3
+# Options: make demo METHOD=blob SEED=1 DURATION=360 RTF=2
 SHELL := /bin/bash
 METHOD ?= blob
 SEED ?= 1
 DURATION ?= 360
-RTF ?= 3
+RTF ?= 2
 ARENA ?= paper_1m25
 RUN_ARGS ?=
 

@@ -54,7 +54,7 @@ def trial_run(tmp_path_factory: pytest.TempPathFactory):
     exe = Path(get_package_prefix('whisker_slam')) / 'lib' / 'whisker_slam' / 'trial'
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen(
-        [str(exe), '--duration', str(SIM_SECONDS), '--real-time-factor', '3', '--seed', '3',
+        [str(exe), '--duration', str(SIM_SECONDS), '--real-time-factor', '2', '--seed', '3',
          '--out', str(run_dir), '--domain-id', str(DOMAIN_ID)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
     yield proc, run_dir

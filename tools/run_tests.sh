@@ -18,5 +18,7 @@ for p in "${packages[@]}"; do
   [ -d "$p/test" ] && test_dirs+=("$p/test")
 done
 test_dirs+=(test)
+echo "== docs/parameters.md matches the nodes' declared parameters"
+python tools/param_tables.py --check
 echo "== pytest"
 python -m pytest -q -p no:cacheprovider "${test_dirs[@]}" "$@"

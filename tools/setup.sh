@@ -21,6 +21,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   if [ "${ROS_DISTRO:-}" = "jazzy" ]; then
     "$python" -m venv --system-site-packages "$venv"
     reqs=(-r tools/requirements.txt)
+    # ROS 2 installs usually bring colcon; add it where they do not.
+    command -v colcon >/dev/null || reqs+=(colcon-common-extensions==0.3.0)
   else
     "$python" -m venv "$venv"
     reqs=(-r tools/requirements.txt -r tools/requirements-ros.txt)

@@ -42,7 +42,7 @@ class TrialConfig:
     method: str = 'blob'
     seed: int = 1
     duration_s: float = 360.0
-    real_time_factor: float = 3.0
+    real_time_factor: float = 2.0
     arena: str = 'paper_1m25'
     odom_noise: float = 0.02
     num_particles: int = 100
@@ -290,7 +290,7 @@ def parse_args(argv: list[str] | None) -> TrialConfig:
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--duration', type=float, default=360.0,
                         help='simulated seconds (the paper: 6 minutes)')
-    parser.add_argument('--real-time-factor', type=float, default=3.0,
+    parser.add_argument('--real-time-factor', type=float, default=2.0,
                         help='how much faster than real time the simulation runs')
     parser.add_argument('--arena', default='paper_1m25')
     parser.add_argument('--odom-noise', type=float, default=0.02,

@@ -11,33 +11,33 @@
 # objects"). Chosen layout (the paper gives no dimensions), seen from above, x east, y north:
 #
 #   +-------------------------+  y = 0.625    (1 character = 0.05 m across, 0.1 m down)
-#   |.........................|
-#   |.........................|
+#   |......................CCC|  C: box_c 0.15 m, in the north-east corner
+#   |......................CCC|
 #   |.........................|
 #   |AAAA.....................|  A: box_a 0.20 m, against the west wall, y 0.10..0.30
-#   |AAAA.........CCC.........|  C: box_c 0.15 m, free-standing, x 0.05..0.20, y 0.10..0.25
+#   |AAAA.....................|
 #   |.........................|
 #   |.........................|
 #   |........S>...............|  S: start (-0.2, -0.1), facing east
 #   |.........................|
 #   |.........................|
-#   |...........BBBBB.........|  B: box_b 0.25 m, against the south wall, x -0.05..0.20
-#   |...........BBBBB.........|
+#   |.............BBBBB.......|  B: box_b 0.25 m, against the south wall, x 0.0..0.25
+#   |.............BBBBB.......|
 #   +-------------------------+  y = -0.625
 #
-# Clearances for the robot (disc of radius 0.165 m, whiskers ~0.3 m ahead of its centre):
-# box_c is 0.375 m from the north wall, 0.425 m from the east wall and 0.475 m from the other
-# boxes, and beside box_b there are 0.425 m to the east wall, so the robot can
-# circulate right round the arena; the 0.2 m x 0.325 m pocket north of box_a is too narrow for
-# the body but whiskers reach into it.
+# Every object touches a wall, so that the centre stays open: the robot (a disc of radius
+# 0.165 m whose fanned whiskers sense ~0.3 m ahead and ~0.2 m to each side of its centre) can
+# then circulate right round the arena with the walls and objects on one side, as the paper's
+# robot did ("3 or 4 circuits ... in a 6 minute run"). A free-standing object in a 1.25 m arena
+# leaves gaps narrower than the whiskers' span, in which the robot bumps back and forth.
 name: paper_1m25
 description: >-
-  The paper's 1.25 m x 1.25 m square arena with three square objects, two against walls and
-  one free-standing (layout chosen for this reproduction).
+  The paper's 1.25 m x 1.25 m square arena with three square objects against its walls
+  (layout chosen for this reproduction).
 bounds: [-0.625, -0.625, 0.625, 0.625]
 wall_thickness: 0.025
 obstacles:
   - {name: box_a, polygon: [[-0.625, 0.10], [-0.425, 0.10], [-0.425, 0.30], [-0.625, 0.30]]}
-  - {name: box_b, polygon: [[-0.05, -0.625], [0.20, -0.625], [0.20, -0.375], [-0.05, -0.375]]}
-  - {name: box_c, polygon: [[0.05, 0.10], [0.20, 0.10], [0.20, 0.25], [0.05, 0.25]]}
+  - {name: box_b, polygon: [[0.0, -0.625], [0.25, -0.625], [0.25, -0.375], [0.0, -0.375]]}
+  - {name: box_c, polygon: [[0.475, 0.475], [0.625, 0.475], [0.625, 0.625], [0.475, 0.625]]}
 start_pose: [-0.2, -0.1, 0.0]
