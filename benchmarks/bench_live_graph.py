@@ -86,7 +86,7 @@ class StrainProbe:
 
 def measure(spm: int, duration_s: float, rtf: float, with_mapping: bool) -> dict:
     run_dir = Path(tempfile.mkdtemp(prefix=f'bench_spm{spm}_'))
-    domain_id = 150 + spm % 50
+    domain_id = 80 + spm % 10
     cfg = TrialConfig(duration_s=duration_s, real_time_factor=rtf, domain_id=domain_id,
                       out_dir=str(run_dir), extra_params={
                           'sim_whiskers': {'samples_per_message': spm}})

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -59,8 +60,13 @@ def trial_run(tmp_path_factory: pytest.TempPathFactory):
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True)
     yield proc, run_dir
     if proc.poll() is None:
-        proc.kill()
-        proc.wait()
+        # SIGINT lets the runner stop its node processes (they run in their own sessions).
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=60.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def test_trial_over_dds_maps_and_serves_a_late_subscriber(trial_run) -> None:

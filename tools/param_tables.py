@@ -14,6 +14,7 @@ import argparse
 import importlib
 from pathlib import Path
 import sys
+import tempfile
 
 import rclpy
 from rclpy.context import Context
@@ -50,13 +51,14 @@ def fmt_range(descriptor) -> str:
 
 def node_table(package: str, executable: str, module: str, cls: str) -> str:
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=230)
+    rclpy.init(context=ctx, domain_id=98)
     node = None
     try:
         extra = {'parameter_overrides': []}
         if executable == 'recorder':
+            # The recorder refuses an existing output; give it a fresh folder it never writes.
             extra['parameter_overrides'] = [rclpy.parameter.Parameter(
-                'output', value=str(ROOT / 'build' / 'param_tables_bag'))]
+                'output', value=str(Path(tempfile.mkdtemp(prefix='param_tables_')) / 'bag'))]
         node_class = getattr(importlib.import_module(module), cls)
         node = node_class(context=ctx, **extra)
         names = sorted(n for n in node._parameters if n not in SKIP)

@@ -27,8 +27,10 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     "$python" -m venv "$venv"
     reqs=(-r tools/requirements.txt -r tools/requirements-ros.txt)
   fi
+  # (Some machines point pip at extra local indexes; their "is ignored" warnings are noise.)
   "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-    -c tools/constraints.txt "${reqs[@]}"
+    -c tools/constraints.txt "${reqs[@]}" 2>&1 | { grep -v "is ignored: it is neither" || true; }
+  test "${PIPESTATUS[0]}" -eq 0
   echo "$want" > "$stamp"
 fi
 

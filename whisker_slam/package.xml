@@ -14,6 +14,16 @@
   <exec_depend>create_base</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>whisker_fsm</exec_depend>
+  <exec_depend>whisker_driver</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- From pip (tools/requirements.txt): rosbags, mcap, rerun-sdk. -->
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

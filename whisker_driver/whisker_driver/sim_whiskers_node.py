@@ -20,14 +20,20 @@ import math
 from builtin_interfaces.msg import Time
 from create_base.arena import ArenaError, load_arena
 from create_base.geometry import quaternion_to_yaw, wrap_angle
+from create_base.node_parameters import (
+    FLOAT,
+    FLOATS,
+    INT,
+    STR,
+    STRS,
+    ParamSpec,
+    checked_values,
+    declare_parameters,
+    default_values,
+)
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -39,115 +45,94 @@ from whisker_driver.beam import DEFAULT_YOUNGS_MODULUS, TaperedWhisker
 from whisker_driver.strain_sim import StrainSimParams, WhiskerArraySim
 from whisker_msgs.msg import WhiskerArrayInfo, WhiskerStrain
 
-_FLOAT, _INT, _STR, _FLOATS, _STRS = 'float', 'int', 'str', 'floats', 'strs'
 _NS = 1_000_000_000
 _LOST_POSE_GAP = 0.05  # [s] a pose gap this long means lost messages (sim_base sends 100 Hz)
 
 _DEFAULT = default_array()
 _SIM = StrainSimParams()
 
-# name: (kind, default, description, (min, max) or None, read_only)
-PARAMETERS = {
-    'arena': (_STR, 'paper_1m25', 'arena name (create_base/arenas) or path of an arena file',
-              None, True),
-    'sample_rate_hz': (_FLOAT, 2000.0, '[Hz] whisker sampling rate (paper: 2 kHz)',
-                       (10.0, 20000.0), True),
-    'samples_per_message': (_INT, 20, 'samples per /whisker/strain block', (1, 200), True),
-    'whisker_names': (_STRS, list(_DEFAULT.names), 'whisker names, in sample order', None,
-                      True),
-    'base_x': (_FLOATS, _DEFAULT.base_x.tolist(), '[m] whisker base x in the base frame', None,
-               True),
-    'base_y': (_FLOATS, _DEFAULT.base_y.tolist(), '[m] whisker base y in the base frame', None,
-               True),
-    'yaw_deg': (_FLOATS, np.degrees(_DEFAULT.yaw).tolist(),
-                '[deg] resting shaft direction, anticlockwise from +x of the base frame', None,
-                True),
-    'length': (_FLOATS, _DEFAULT.length.tolist(), '[m] shaft lengths', None, True),
-    'contact_radius': (_FLOAT, 0.13, '[m] radius at which contacts are declared (paper: 0.13); '
-                       'republished on /whisker/info when changed', (0.001, 1.0), False),
-    'base_diameter': (_FLOAT, 1.45e-3, '[m] shaft diameter at the base (paper: 1.45 mm)',
-                      (1e-5, 0.05), True),
-    'tip_diameter': (_FLOAT, 0.3e-3, '[m] shaft diameter at the tip (paper: 0.3 mm)',
-                     (1e-5, 0.05), True),
-    'youngs_modulus': (_FLOAT, DEFAULT_YOUNGS_MODULUS, '[Pa] Young modulus of the shaft '
-                       '(nanocure25-like photopolymer)', (1e6, 1e12), True),
-    'elevation_deg': (_FLOAT, _SIM.elevation_deg, '[deg] downward tilt of the shafts (sets the '
-                      'vertical channel)', (-80.0, 80.0), False),
-    'friction_coefficient': (_FLOAT, _SIM.friction_coefficient, 'Coulomb friction whisker / '
-                             'surface', (0.0, 5.0), False),
-    'max_deflection_ratio': (_FLOAT, _SIM.max_deflection_ratio, 'load-point deflection beyond '
-                             'which it grows only logarithmically, fraction of the load arc '
-                             'length', (0.01, 1.0), False),
-    'max_strain': (_FLOAT, _SIM.max_strain, '[microstrain] saturation of the quasi-static strain',
-                   (1.0, 1e6), False),
-    'natural_frequency_hz': (_FLOAT, _SIM.natural_frequency_hz, '[Hz] natural frequency of the '
-                             'strain dynamics', (1.0, 1000.0), False),
-    'damping_ratio': (_FLOAT, _SIM.damping_ratio, 'damping ratio of the strain dynamics',
-                      (0.001, 10.0), False),
-    'vibration_frequency_hz': (_FLOAT, _SIM.vibration_frequency_hz, '[Hz] centre of the body '
-                               'vibration band', (1.0, 1000.0), False),
-    'vibration_per_speed': (_FLOAT, _SIM.vibration_per_speed, '[microstrain rms per m/s] body '
-                            'vibration amplitude per robot speed', (0.0, 1e5), False),
-    'noise_std': (_FLOAT, _SIM.noise_std, '[microstrain] white sensor noise sd', (0.0, 1e4),
-                  False),
-    'contact_stride': (_INT, _SIM.contact_stride, '[samples] contact geometry computed every '
-                       'n-th sample and held in between (1 = every sample; saves CPU)', (1, 50),
-                       False),
-    'max_pose_gap': (_FLOAT, 2.0, '[s] longest gap between poses that is interpolated (lost '
-                     'messages); a longer one resets the simulation', (0.001, 60.0), False),
-    'seed': (_INT, 0, 'seed of the noise generator; -1 draws one from the OS (logged)',
-             (-1, 2147483647), True),
-    'base_frame': (_STR, 'base_link', 'robot body frame (strain and info header frame_id)',
-                   None, False),
-    'map_frame': (_STR, 'map', 'frame of the ground-truth poses; others are dropped', None,
-                  False),
+_PER_WHISKER = (1, MAX_WHISKERS)   # length of the per-whisker lists
+
+PARAMETERS: dict[str, ParamSpec] = {
+    'arena': ParamSpec(
+        STR, 'paper_1m25', 'arena name (create_base/arenas) or path of an arena file',
+        read_only=True),
+    'sample_rate_hz': ParamSpec(
+        FLOAT, 2000.0, '[Hz] whisker sampling rate (paper: 2 kHz)', (10.0, 20000.0),
+        read_only=True),
+    'samples_per_message': ParamSpec(
+        INT, 20, 'samples per /whisker/strain block', (1, 200), read_only=True),
+    'whisker_names': ParamSpec(
+        STRS, list(_DEFAULT.names), 'whisker names, in sample order', read_only=True,
+        length=(1, None)),
+    'base_x': ParamSpec(
+        FLOATS, _DEFAULT.base_x.tolist(), '[m] whisker base x in the base frame',
+        read_only=True, length=_PER_WHISKER),
+    'base_y': ParamSpec(
+        FLOATS, _DEFAULT.base_y.tolist(), '[m] whisker base y in the base frame',
+        read_only=True, length=_PER_WHISKER),
+    'yaw_deg': ParamSpec(
+        FLOATS, np.degrees(_DEFAULT.yaw).tolist(),
+        '[deg] resting shaft direction, anticlockwise from +x of the base frame',
+        read_only=True, length=_PER_WHISKER),
+    'length': ParamSpec(
+        FLOATS, _DEFAULT.length.tolist(), '[m] shaft lengths', read_only=True,
+        length=_PER_WHISKER),
+    'contact_radius': ParamSpec(
+        FLOAT, 0.13, '[m] radius at which contacts are declared (paper: 0.13); republished on '
+        '/whisker/info when changed', (0.001, 1.0)),
+    'base_diameter': ParamSpec(
+        FLOAT, 1.45e-3, '[m] shaft diameter at the base (paper: 1.45 mm)', (1e-5, 0.05),
+        read_only=True),
+    'tip_diameter': ParamSpec(
+        FLOAT, 0.3e-3, '[m] shaft diameter at the tip (paper: 0.3 mm)', (1e-5, 0.05),
+        read_only=True),
+    'youngs_modulus': ParamSpec(
+        FLOAT, DEFAULT_YOUNGS_MODULUS, '[Pa] Young modulus of the shaft (nanocure25-like '
+        'photopolymer)', (1e6, 1e12), read_only=True),
+    'elevation_deg': ParamSpec(
+        FLOAT, _SIM.elevation_deg, '[deg] downward tilt of the shafts (sets the vertical '
+        'channel)', (-80.0, 80.0)),
+    'friction_coefficient': ParamSpec(
+        FLOAT, _SIM.friction_coefficient, 'Coulomb friction whisker / surface', (0.0, 5.0)),
+    'max_deflection_ratio': ParamSpec(
+        FLOAT, _SIM.max_deflection_ratio, 'load-point deflection beyond which it grows only '
+        'logarithmically, fraction of the load arc length', (0.01, 1.0)),
+    'max_strain': ParamSpec(
+        FLOAT, _SIM.max_strain, '[microstrain] saturation of the quasi-static strain',
+        (1.0, 1e6)),
+    'natural_frequency_hz': ParamSpec(
+        FLOAT, _SIM.natural_frequency_hz, '[Hz] natural frequency of the strain dynamics',
+        (1.0, 1000.0)),
+    'damping_ratio': ParamSpec(
+        FLOAT, _SIM.damping_ratio, 'damping ratio of the strain dynamics', (0.001, 10.0)),
+    'vibration_frequency_hz': ParamSpec(
+        FLOAT, _SIM.vibration_frequency_hz, '[Hz] centre of the body vibration band',
+        (1.0, 1000.0)),
+    'vibration_per_speed': ParamSpec(
+        FLOAT, _SIM.vibration_per_speed, '[microstrain rms per m/s] body vibration amplitude '
+        'per robot speed', (0.0, 1e5)),
+    'noise_std': ParamSpec(
+        FLOAT, _SIM.noise_std, '[microstrain] white sensor noise sd', (0.0, 1e4)),
+    'contact_stride': ParamSpec(
+        INT, _SIM.contact_stride, '[samples] contact geometry computed every n-th sample and '
+        'held in between (1 = every sample; saves CPU)', (1, 50)),
+    'max_pose_gap': ParamSpec(
+        FLOAT, 2.0, '[s] longest gap between poses that is interpolated (lost messages); a '
+        'longer one resets the simulation', (0.001, 60.0)),
+    'seed': ParamSpec(
+        INT, 0, 'seed of the noise generator; -1 draws one from the OS (logged)',
+        (-1, 2147483647), read_only=True),
+    'base_frame': ParamSpec(
+        STR, 'base_link', 'robot body frame (strain and info header frame_id)'),
+    'map_frame': ParamSpec(
+        STR, 'map', 'frame of the ground-truth poses; others are dropped'),
 }
 
 # Live parameters forwarded to StrainSimParams under the same name.
 _SIM_KEYS = ('elevation_deg', 'friction_coefficient', 'max_deflection_ratio', 'max_strain',
              'natural_frequency_hz', 'damping_ratio', 'vibration_frequency_hz',
              'vibration_per_speed', 'noise_std', 'contact_stride')
-
-
-def _descriptor(name: str) -> ParameterDescriptor:
-    kind, _, text, bounds, read_only = PARAMETERS[name]
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if bounds is not None and kind == _FLOAT:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
-    elif bounds is not None and kind == _INT:
-        descriptor.integer_range = [
-            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
-    return descriptor
-
-
-def _check_value(name: str, value) -> str | None:
-    """Reason to refuse `value` for parameter `name`, or None."""
-    kind, _, _, bounds, _ = PARAMETERS[name]
-    if kind == _FLOAT:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f'{name} must be a number, got {value!r}'
-        if not math.isfinite(value):
-            return f'{name} must be finite, got {value}'
-    elif kind == _INT:
-        if isinstance(value, bool) or not isinstance(value, int):
-            return f'{name} must be an integer, got {value!r}'
-    elif kind == _STR:
-        if not isinstance(value, str) or not value.strip():
-            return f'{name} must be a non-empty string, got {value!r}'
-    elif kind == _FLOATS:
-        try:
-            values = [float(v) for v in value]
-        except (TypeError, ValueError):
-            return f'{name} must be a list of numbers, got {value!r}'
-        if not 1 <= len(values) <= MAX_WHISKERS or not all(math.isfinite(v) for v in values):
-            return f'{name} must be 1..{MAX_WHISKERS} finite numbers, got {values!r}'
-    elif kind == _STRS:
-        if not value or not all(isinstance(v, str) and v for v in value):
-            return f'{name} must be a list of non-empty strings, got {value!r}'
-    if bounds is not None and not (bounds[0] <= value <= bounds[1]):
-        return f'{name} = {value} is outside [{bounds[0]}, {bounds[1]}]'
-    return None
 
 
 def geometry_from(values: dict) -> WhiskerArrayGeometry:
@@ -177,19 +162,12 @@ class SimWhiskersNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_whiskers', **kwargs)
-        self._values = {name: spec[1] for name, spec in PARAMETERS.items()}
+        self._values = default_values(PARAMETERS)
         self._sim: WhiskerArraySim | None = None
         self._warned_frames: set[str] = set()
         # Registered before declaring so that overrides are validated too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        for name, (kind, default, _, _, _) in PARAMETERS.items():
-            if kind == _FLOATS:
-                value = [float(v) for v in default]
-            elif kind == _STRS:
-                value = [str(v) for v in default]
-            else:
-                value = default
-            self.declare_parameter(name, value, _descriptor(name))
+        declare_parameters(self, PARAMETERS)
         values = self._values
         log = self.get_logger()
 
@@ -258,27 +236,8 @@ class SimWhiskersNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        candidate = dict(self._values)
-        for param in params:
-            if param.name not in PARAMETERS:
-                continue
-            value = param.value
-            kind = PARAMETERS[param.name][0]
-            if kind == _FLOATS and value is not None:
-                try:
-                    value = [float(v) for v in value]
-                except (TypeError, ValueError):
-                    return SetParametersResult(
-                        successful=False, reason=f'{param.name} must be a list of numbers')
-            elif kind == _STRS and value is not None:
-                value = list(value)
-            elif kind == _FLOAT and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            reason = _check_value(param.name, value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-            candidate[param.name] = value
         try:
+            candidate = checked_values(PARAMETERS, self._values, params)
             sim_params = sim_params_from(candidate)
         except ValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))

@@ -15,15 +15,20 @@ import math
 
 from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
 from create_base.grid import GridSpec
+from create_base.node_parameters import (
+    FLOAT,
+    FLOATS,
+    INT,
+    STR,
+    ParamSpec,
+    checked_values,
+    declare_parameters,
+    default_values,
+)
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -42,97 +47,72 @@ MAPPING_METHODS = ('blob',)
 # How many ground-truth poses are kept to match observation stamps (the sim publishes ~50 Hz).
 _GROUND_TRUTH_BUFFER = 500
 
-_FLOAT, _INT, _STR, _FLOATS = 'float', 'int', 'str', 'floats'
-
-# name: (kind, default, description, (min, max) or None, read_only)
-PARAMETERS = {
-    'num_particles': (_INT, 100, 'particles in the filter (paper: 100)', (1, 20000), True),
-    'seed': (_INT, 0, 'seed of the filter random generator; -1 draws one from the OS '
-             '(logged)', (-1, 2147483647), True),
-    'trans_noise': (_FLOAT, 0.05, 'motion model sd of a translation, fraction of it',
-                    (0.0, 1.0), False),
-    'rot_noise': (_FLOAT, 0.05, 'motion model sd of a rotation, fraction of it', (0.0, 1.0),
-                  False),
-    'trans_noise_floor': (_FLOAT, 0.001, '[m] smallest translation sd of a step', (0.0, 0.1),
-                          False),
-    'rot_noise_floor': (_FLOAT, 0.005, '[rad] smallest rotation sd of a step', (0.0, 0.5),
-                        False),
-    'segments': (_INT, 5, 'shaft points of the eq. 2 whisker likelihood (paper: 5)', (1, 50),
-                 False),
-    'likelihood_floor': (_FLOAT, 1e-3, 'lower bound of one whisker likelihood', (1e-9, 0.5),
-                         False),
-    'mapping_method': (_STR, 'blob', 'map fusion method: blob (paper II-E)', None, False),
-    'blob_sigma': (_FLOAT, 0.033, '[m] sd of the contact blob (eq. 3)', (0.005, 0.5), False),
-    'blob_contact_occupancy': (_FLOAT, 0.8, 'contact blob centre occupancy, > 0.5',
-                               (0.5, 0.999), False),
-    'blob_free_sigma': (_FLOAT, 0.05, '[m] sd of the free-shaft blob', (0.005, 0.5), False),
-    'blob_free_occupancy': (_FLOAT, 0.4, 'free-shaft blob centre occupancy, < 0.5 (0.5 = off)',
-                            (0.001, 0.5), False),
-    'blob_contact_shaft_occupancy': (_FLOAT, 0.4, 'centre occupancy of the blob half-way to a '
-                                     'contact, < 0.5 (0.5 = off)', (0.001, 0.5), False),
-    'blob_body_sigma': (_FLOAT, 0.0825, '[m] sd of the robot body blob', (0.005, 0.5), False),
-    'blob_body_occupancy': (_FLOAT, 0.35, 'robot body blob centre occupancy, < 0.5 (0.5 = off)',
-                            (0.001, 0.5), False),
-    'blob_log_odds_limit': (_FLOAT, 5.0, 'clamp of every cell log-odds', (0.1, 20.0), False),
-    'map_frame': (_STR, 'map', 'frame of the maps and poses (the arena frame)', None, False),
-    'odom_frame': (_STR, 'odom', 'odometry frame of TactileObservation.odom_pose (not '
-                   're-published: no tf here)', None, False),
-    'base_frame': (_STR, 'base_link', 'robot body frame the observations are given in', None,
-                   False),
-    'initial_pose': (_FLOATS, [-0.2, -0.1, 0.0], '[m, m, rad] known start pose x, y, yaw in '
-                     'the map frame; every particle starts there', None, True),
-    'ground_truth_arena': (_STR, '', 'arena name or file for /mapper/evaluation ("" = none)',
-                           None, False),
-    'grid_width': (_INT, 50, '[cells] map width', (1, 2000), True),
-    'grid_height': (_INT, 50, '[cells] map height', (1, 2000), True),
-    'grid_resolution': (_FLOAT, 0.05, '[m] cell size', (0.001, 1.0), True),
-    'grid_origin_x': (_FLOAT, -1.25, '[m] map frame x of the grid corner', (-1000.0, 1000.0),
-                      True),
-    'grid_origin_y': (_FLOAT, -1.25, '[m] map frame y of the grid corner', (-1000.0, 1000.0),
-                      True),
-    'log_every_n': (_INT, 10, 'log one status line every N updates (0 = never)', (0, 1000000),
-                    False),
+PARAMETERS: dict[str, ParamSpec] = {
+    'num_particles': ParamSpec(
+        INT, 100, 'particles in the filter (paper: 100)', (1, 20000), read_only=True),
+    'seed': ParamSpec(
+        INT, 0, 'seed of the filter random generator; -1 draws one from the OS (logged)',
+        (-1, 2147483647), read_only=True),
+    'trans_noise': ParamSpec(
+        FLOAT, 0.05, 'motion model sd of a translation, fraction of it', (0.0, 1.0)),
+    'rot_noise': ParamSpec(
+        FLOAT, 0.05, 'motion model sd of a rotation, fraction of it', (0.0, 1.0)),
+    'trans_noise_floor': ParamSpec(
+        FLOAT, 0.001, '[m] smallest translation sd of a step', (0.0, 0.1)),
+    'rot_noise_floor': ParamSpec(
+        FLOAT, 0.005, '[rad] smallest rotation sd of a step', (0.0, 0.5)),
+    'segments': ParamSpec(
+        INT, 5, 'shaft points of the eq. 2 whisker likelihood (paper: 5)', (1, 50)),
+    'likelihood_floor': ParamSpec(
+        FLOAT, 1e-3, 'lower bound of one whisker likelihood', (1e-9, 0.5)),
+    'mapping_method': ParamSpec(STR, 'blob', 'map fusion method: blob (paper II-E)'),
+    'blob_sigma': ParamSpec(
+        FLOAT, 0.033, '[m] sd of the contact blob (eq. 3)', (0.005, 0.5)),
+    'blob_contact_occupancy': ParamSpec(
+        FLOAT, 0.8, 'contact blob centre occupancy, > 0.5', (0.5, 0.999)),
+    'blob_free_sigma': ParamSpec(
+        FLOAT, 0.05, '[m] sd of the free-shaft blob', (0.005, 0.5)),
+    'blob_free_occupancy': ParamSpec(
+        FLOAT, 0.4, 'free-shaft blob centre occupancy, < 0.5 (0.5 = off)', (0.001, 0.5)),
+    'blob_contact_shaft_occupancy': ParamSpec(
+        FLOAT, 0.4, 'centre occupancy of the blob half-way to a contact, < 0.5 (0.5 = off)',
+        (0.001, 0.5)),
+    'blob_body_sigma': ParamSpec(
+        FLOAT, 0.0825, '[m] sd of the robot body blob', (0.005, 0.5)),
+    'blob_body_occupancy': ParamSpec(
+        FLOAT, 0.35, 'robot body blob centre occupancy, < 0.5 (0.5 = off)', (0.001, 0.5)),
+    'blob_log_odds_limit': ParamSpec(
+        FLOAT, 5.0, 'clamp of every cell log-odds', (0.1, 20.0)),
+    'map_frame': ParamSpec(STR, 'map', 'frame of the maps and poses (the arena frame)'),
+    'odom_frame': ParamSpec(
+        STR, 'odom', 'odometry frame of TactileObservation.odom_pose (not re-published: no tf '
+        'here)'),
+    'base_frame': ParamSpec(
+        STR, 'base_link', 'robot body frame the observations are given in'),
+    'initial_pose': ParamSpec(
+        FLOATS, [-0.2, -0.1, 0.0], '[m, m, rad] known start pose x, y, yaw in the map frame; '
+        'every particle starts there', read_only=True, length=(3, 3)),
+    'ground_truth_arena': ParamSpec(
+        STR, '', 'arena name or file for /mapper/evaluation ("" = none)', allow_empty=True),
+    'grid_width': ParamSpec(INT, 50, '[cells] map width', (1, 2000), read_only=True),
+    'grid_height': ParamSpec(INT, 50, '[cells] map height', (1, 2000), read_only=True),
+    'grid_resolution': ParamSpec(
+        FLOAT, 0.05, '[m] cell size', (0.001, 1.0), read_only=True),
+    'grid_origin_x': ParamSpec(
+        FLOAT, -1.25, '[m] map frame x of the grid corner', (-1000.0, 1000.0), read_only=True),
+    'grid_origin_y': ParamSpec(
+        FLOAT, -1.25, '[m] map frame y of the grid corner', (-1000.0, 1000.0), read_only=True),
+    'log_every_n': ParamSpec(
+        INT, 10, 'log one status line every N updates (0 = never)', (0, 1000000)),
 }
 
 
-def _descriptor(name: str) -> ParameterDescriptor:
-    kind, _, text, bounds, read_only = PARAMETERS[name]
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if bounds is not None and kind == _FLOAT:
-        descriptor.floating_point_range = [
-            FloatingPointRange(from_value=float(bounds[0]), to_value=float(bounds[1]))]
-    elif bounds is not None and kind == _INT:
-        descriptor.integer_range = [
-            IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]), step=1)]
-    return descriptor
-
-
-def _check_value(name: str, value) -> str | None:
-    """Reason to refuse `value` for parameter `name`, or None."""
-    kind, _, _, bounds, _ = PARAMETERS[name]
-    if kind == _FLOAT:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f'{name} must be a number, got {value!r}'
-        if not math.isfinite(value):
-            return f'{name} must be finite, got {value}'
-    elif kind == _INT:
-        if isinstance(value, bool) or not isinstance(value, int):
-            return f'{name} must be an integer, got {value!r}'
-    elif kind == _STR:
-        if not isinstance(value, str):
-            return f'{name} must be a string, got {value!r}'
-    elif kind == _FLOATS:
-        values = list(value) if value is not None else []
-        if len(values) != 3 or not all(math.isfinite(float(v)) for v in values):
-            return f'{name} must be 3 finite numbers [x, y, yaw], got {values!r}'
-    if bounds is not None and not (bounds[0] <= value <= bounds[1]):
-        return f'{name} = {value} is outside [{bounds[0]}, {bounds[1]}]'
-    if name == 'mapping_method' and value not in MAPPING_METHODS:
-        return (f'mapping_method {value!r} is not available (the edge and template mappers of '
-                f'II-F/II-G are not implemented yet); use one of {list(MAPPING_METHODS)}')
-    if name.endswith('_frame') and not value.strip():
-        return f'{name} must not be empty'
-    return None
+def _check_mapping_method(method: str) -> None:
+    """ValueError naming the methods there are, for one that is not implemented."""
+    if method not in MAPPING_METHODS:
+        raise ValueError(
+            f'mapping_method {method!r} is not available (the edge and template mappers of '
+            f'II-F/II-G are not implemented yet); use one of {list(MAPPING_METHODS)}')
 
 
 def filter_params_from(values: dict) -> FilterParams:
@@ -213,7 +193,7 @@ class MapperNode(Node):
         self.updates = 0
         self.dropped_observations = 0
         self._filter: ParticleFilter | None = None
-        self._values = {name: spec[1] for name, spec in PARAMETERS.items()}
+        self._values = default_values(PARAMETERS)
         self._ground_truth: np.ndarray | None = None
         self._baselines = (math.nan, math.nan)
         self._truth_poses: deque[tuple[float, np.ndarray]] = deque(maxlen=_GROUND_TRUTH_BUFFER)
@@ -221,9 +201,7 @@ class MapperNode(Node):
         # Registered before declaring so that overrides are validated too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
         try:
-            for name, (kind, default, _, _, _) in PARAMETERS.items():
-                value = [float(v) for v in default] if kind == _FLOATS else default
-                self.declare_parameter(name, value, _descriptor(name))
+            declare_parameters(self, PARAMETERS)
         except ParameterException:
             self.destroy_node()         # the caller never gets this node to destroy
             raise
@@ -262,18 +240,9 @@ class MapperNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        candidate = dict(self._values)
-        for param in params:
-            if param.name not in PARAMETERS:
-                continue
-            value = param.value
-            if PARAMETERS[param.name][0] == _FLOATS and value is not None:
-                value = [float(v) for v in value]
-            reason = _check_value(param.name, value)
-            if reason:
-                return SetParametersResult(successful=False, reason=reason)
-            candidate[param.name] = value
         try:
+            candidate = checked_values(PARAMETERS, self._values, params)
+            _check_mapping_method(candidate['mapping_method'])
             filter_params = filter_params_from(candidate)
             mapping_method = make_mapping_method(candidate)
             grid_spec_from(candidate)

@@ -151,8 +151,12 @@ class Graph:
 
 
 def free_domain_id(seed: int) -> int:
-    """A ROS domain for this trial, so that concurrent trials never see each other."""
-    return 100 + (os.getpid() * 7 + seed) % 100
+    """A ROS domain for this trial (60..75), so that concurrent trials rarely see each other.
+
+    Domains above 101 can collide with Linux's ephemeral ports under Fast DDS; the project's
+    tests use 11..59, 77 and 98, so trials keep out of those.
+    """
+    return 60 + (os.getpid() * 7 + seed) % 16
 
 
 def wait_for_nodes(domain_id: int, names: list[str], graph: Graph,
@@ -306,8 +310,14 @@ def parse_args(argv: list[str] | None) -> TrialConfig:
                        out_dir=args.out, domain_id=args.domain_id, rerun=not args.no_rerun)
 
 
+def _interrupt(_signum: int, _frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     cfg = parse_args(sys.argv[1:] if argv is None else argv)
+    # SIGTERM (a CI time-out, a supervisor) must stop the node processes too, like Ctrl-C.
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         summary = run_trial(cfg)
     except KeyboardInterrupt:
