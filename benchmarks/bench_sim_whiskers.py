@@ -2,7 +2,7 @@
 
     source tools/env.sh
     PYTHONPATH=create_base:whisker_driver:$PYTHONPATH \
-        python whisker_driver/test/bench_sim_whiskers.py [--seconds 10] [--domain 24]
+        python benchmarks/bench_sim_whiskers.py [--seconds 10] [--domain 24]
 
 For each configuration it starts three processes on a private DDS domain: a pose source
 publishing /ground_truth/pose at 200 Hz of wall-clock time (the robot creeping in and out of
