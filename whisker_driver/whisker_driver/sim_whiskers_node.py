@@ -35,6 +35,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -403,6 +404,10 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterException as exc:
+        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
+        rclpy.logging.get_logger('sim_whiskers').fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
     except RuntimeError:
         # rclpy can fail to take a message when Ctrl-C shuts the context down mid-take.
         if rclpy.ok():

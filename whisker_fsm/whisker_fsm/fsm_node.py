@@ -27,6 +27,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -492,6 +493,10 @@ def main(args=None) -> None:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterException as exc:
+        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
+        rclpy.logging.get_logger('fsm').fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
     finally:
         if node is not None:
             node.publish_stop()

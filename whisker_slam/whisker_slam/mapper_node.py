@@ -409,6 +409,7 @@ def main(args=None) -> None:
     except ParameterException as exc:
         # A refused parameter override at start-up: say which and stop rather than run wrong.
         rclpy.logging.get_logger('mapper').fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
     finally:
         if node is not None:
             node.destroy_node()

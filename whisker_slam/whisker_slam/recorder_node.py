@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -474,6 +475,10 @@ def main(args: list[str] | None = None) -> int:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterException as exc:
+        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
+        rclpy.logging.get_logger('recorder').fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
     finally:
         if node is not None:
             node.destroy_node()

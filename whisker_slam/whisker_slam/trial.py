@@ -303,11 +303,23 @@ def parse_args(argv: list[str] | None) -> TrialConfig:
     parser.add_argument('--out', default='', help='run folder (default runs/<time>-...)')
     parser.add_argument('--domain-id', type=int, default=-1)
     parser.add_argument('--no-rerun', action='store_true', help='do not start the rerun logger')
+    parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                        help='override one node parameter, e.g. fsm.safety_threshold=2000 '
+                             '(VALUE is read as YAML); repeatable')
     args = parser.parse_args(argv)
+    extra: dict[str, dict] = {}
+    for item in args.param:
+        target, sep, value = item.partition('=')
+        node, dot, name = target.partition('.')
+        if not sep or not dot or node not in NODE_PACKAGES or not name:
+            parser.error(f'--param {item!r}: expected NODE.NAME=VALUE with NODE one of '
+                         f'{", ".join(sorted(NODE_PACKAGES))}')
+        extra.setdefault(node, {})[name] = yaml.safe_load(value)
     return TrialConfig(method=args.method, seed=args.seed, duration_s=args.duration,
                        real_time_factor=args.real_time_factor, arena=args.arena,
                        odom_noise=args.odom_noise, num_particles=args.particles,
-                       out_dir=args.out, domain_id=args.domain_id, rerun=not args.no_rerun)
+                       out_dir=args.out, domain_id=args.domain_id, rerun=not args.no_rerun,
+                       extra_params=extra)
 
 
 def _interrupt(_signum: int, _frame) -> None:

@@ -21,6 +21,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -795,6 +796,10 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ParameterException as exc:
+        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
+        rclpy.logging.get_logger('viz').fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
     finally:
         if node is not None:
             node.destroy_node()
