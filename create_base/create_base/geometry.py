@@ -25,6 +25,9 @@ def wrap_angle(a: ArrayLike) -> np.ndarray | float:
     arr = np.asarray(a, dtype=float)
     # -((-a + pi) mod 2pi - pi) maps onto (-pi, pi] (pi stays pi, -pi becomes pi).
     wrapped = np.pi - np.mod(np.pi - arr, 2.0 * np.pi)
+    # np.mod rounds up to 2pi for tiny negative arguments (inputs a few ulp above pi + 2pi k),
+    # which would give -pi, outside the range: that direction is pi.
+    wrapped = np.where(wrapped <= -np.pi, np.pi, wrapped)
     if wrapped.ndim == 0:
         return float(wrapped)
     return wrapped

@@ -28,6 +28,10 @@ def test_wrap_angle_scalar_and_edges():
     assert wrap_angle(-np.pi) == pytest.approx(np.pi)
     assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
     assert wrap_angle(0.0) == 0.0
+    # Just past pi, np.mod rounds to 2pi: the result must still be in (-pi, pi].
+    just_past = np.nextafter(np.pi, 4.0) + 2.0 * np.pi * np.arange(-3, 4)
+    assert np.all(wrap_angle(just_past) > -np.pi)
+    assert wrap_angle(float(np.nextafter(np.pi, 4.0))) == pytest.approx(np.pi)
 
 
 def test_compose_inverse_identity():
