@@ -21,7 +21,7 @@ from whisker_slam.evaluation import (
     random_map_error,
     uniform_random_map_error,
 )
-from whisker_slam.occupancy import grid_to_probabilities
+from whisker_slam.occupancy import MapMetadata, grid_to_probabilities, spec_from_metadata
 
 SUMMARY_TOPICS = ('/map', '/estimated_pose', '/ground_truth/pose', '/fsm/observation',
                   '/whisker/strain', '/fsm/transition')
@@ -89,9 +89,21 @@ def strain_delivery(first_indices: list[int], block_sizes: list[int]) -> dict:
             'strain_delivered_fraction': unique_samples / expected if expected else 0.0}
 
 
+def _map_grid(info) -> GridSpec:
+    """The grid a recorded OccupancyGrid covers (its origin's rotation is taken as 0)."""
+    return spec_from_metadata(MapMetadata(
+        resolution=float(info.resolution), width=int(info.width), height=int(info.height),
+        origin_x=float(info.origin.position.x), origin_y=float(info.origin.position.y)))
+
+
 def summarize_run(run_dir: Path, arena_name: str, grid: GridSpec = GridSpec(),
                   seed: int = 0) -> dict:
-    """Read run_dir/bag and write run_dir/map.png; return the figures for summary.json."""
+    """Read run_dir/bag and write run_dir/map.png; return the figures for summary.json.
+
+    A recorded map is scored against the ground truth on its own grid (size, resolution and
+    origin from its metadata), so that a mapper run with other grid parameters is scored where
+    its cells are; `grid` is used only when the bag holds no map.
+    """
     run_dir = Path(run_dir)
     last_map = None
     estimates: list[tuple[float, float, float, float]] = []
@@ -114,6 +126,8 @@ def summarize_run(run_dir: Path, arena_name: str, grid: GridSpec = GridSpec(),
         elif topic == '/whisker/strain':
             first_indices.append(int(msg.first_sample_index))
             block_sizes.append(int(msg.num_samples))
+    if last_map is not None:
+        grid = _map_grid(last_map.info)
     gt = ground_truth_grid(load_arena(arena_name), grid)
     rng = np.random.default_rng(seed)
     summary: dict = {
