@@ -136,6 +136,16 @@ def test_fwd1_steps_every_half_second_with_empty_observations():
     assert world.pose[0] == pytest.approx(0.05 * 2.6, abs=1e-3)
 
 
+def test_fwd1_steps_do_not_drift_by_a_sample_per_step():
+    # Float sums of sample times land a few ulps before or after each step's end; a sample
+    # that close must end the step, or most steps last 1001 samples and the schedule drifts.
+    world = make_world()
+    world.run(29.9)
+    starts = np.array([t.t for t in transitions_to(world, S.FWD_1)])
+    assert starts.size == 60
+    np.testing.assert_allclose(starts, 0.5 * np.arange(starts.size), atol=1e-6)
+
+
 def test_hit1_on_the_first_sample_above_threshold():
     t_contact = 1.23425  # between two samples: the one at 1.2345 is the first above
     world = make_world(strain_hook=scripted((2, 0.0, t_contact, 0.97 * CONTACT),
@@ -262,6 +272,19 @@ def test_strain_window_is_capped():
     world.run(0.6)
     obs = first(world.events, Observation, state=S.HIT_2)
     assert obs.strain_window.shape == (int(0.05 * RATE), 8)
+
+
+def test_strain_window_cap_change_applies_from_the_next_step():
+    # The log is allocated at the first HIT_1; a later cap must still take effect.
+    world = make_world(strain_hook=scripted((2, 0.1, 99.0, 2 * CONTACT),
+                                            (0, 0.8, 99.0, 1.2 * CONTACT)))
+    world.run(0.3)
+    assert world.fsm.state == S.FWD_2
+    world.fsm.set_params(FsmParams(strain_window_max_s=0.05))
+    world.run(0.6)  # the next FWD_2 step starts at 0.6 s, HIT_2 at 0.8 s
+    obs = first(world.events, Observation, state=S.HIT_2)
+    assert obs.strain_window.shape == (int(0.05 * RATE), 8)
+    np.testing.assert_allclose(obs.strain_window[:, 4], 2 * CONTACT)  # the first samples kept
 
 
 def test_fwd2_gives_up_after_max_steps():

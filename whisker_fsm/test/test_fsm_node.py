@@ -255,6 +255,32 @@ def test_parameters_are_validated_and_applied(graph):
     assert any(m.linear.x == pytest.approx(0.03) for _, m in d.cmd)
 
 
+def test_new_contact_radius_on_info_is_applied_without_a_restart(graph):
+    # sim_whiskers republishes /whisker/info when its contact_radius changes live; the FSM must
+    # take the radius from the next step, not restart (which loses odometry and step indices).
+    d = graph.driver
+    d.publish_info()
+    graph.spin(1.5, until=lambda: len(d.observations) >= 1)
+    fsm = graph.node._fsm
+    n_transitions = len(d.transitions)
+    msg = WhiskerArrayInfo()  # same mounts, new radius
+    msg.base_x, msg.base_y, msg.yaw, msg.length = BASE_X, BASE_Y, YAW, [0.14] * W
+    msg.contact_radius = 0.1
+    msg.sample_rate_hz = RATE
+    d.info_pub.publish(msg)
+    graph.spin(0.8, until=lambda: graph.node._fsm.params.contact_radius == pytest.approx(0.1))
+    assert graph.node._fsm is fsm
+    assert fsm.params.contact_radius == pytest.approx(0.1)
+    assert not any(t.state_name == 'STOPPED' or t.previous_state_name == 'STOPPED'
+                   for t in d.transitions[n_transitions:])
+    d.contact_whisker = 1
+    graph.spin(1.0, until=lambda: any(o.state_name == 'HIT_1' for o in d.observations))
+    obs = next(o for o in d.observations if o.state_name == 'HIT_1')
+    assert obs.radial_distance[1] == pytest.approx(0.1)
+    steps = [o.step for o in d.observations]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
 def test_bad_geometry_is_rejected_and_the_robot_stays_stopped(graph):
     d = graph.driver
     info = WhiskerArrayInfo()

@@ -87,6 +87,10 @@ class AngleSource(enum.IntEnum):
 
 _CLOCK_JUMP_BACK_S = 1.0  # [s] an input this far before the latest one means the clock reset
 _SAFETY_REARM = 0.8       # in TURN, safety re-arms once a strain falls below this x threshold
+# [s] a sample or tick this close before a step's end counts as at the end: float sums of sample
+# times land a few ulps either side of it, and one sample too late each step adds up to a drift
+# of ~0.5 ms per step. Far below a sample period (0.5 ms at 2 kHz), above float-second ulps.
+_TIME_EPS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -371,7 +375,7 @@ class ExplorationFsm:
             if (self._odom is not None and self._last_valid_t is not None
                     and t - self._last_valid_t <= 0.5 * self._params.strain_timeout_s):
                 self._resume(events, t)
-        elif t >= self._step_end_t:
+        elif t >= self._step_end_t - _TIME_EPS:
             self._end_by_time(events, t)
         return events
 
@@ -434,7 +438,7 @@ class ExplorationFsm:
                 self._resume(events, max(float(times[j]), self._step_start_t))
                 i = j + 1
                 continue
-            end = i + int(np.searchsorted(times[i:], self._step_end_t, side='left'))
+            end = i + int(np.searchsorted(times[i:], self._step_end_t - _TIME_EPS, side='left'))
             j, kind = self._first_trigger(i, end, contact, safety, below_safety)
             stop = end if j is None else j + 1
             self._absorb(h, v, ok, contact, i, stop)
@@ -738,6 +742,8 @@ class ExplorationFsm:
     def _apply_params(self, params: FsmParams) -> None:
         self._params = params
         self._update_contact_points()
+        if self._window is not None:
+            self._allocate_window(self._window_period)  # a new strain_window_max_s cap
 
     def _update_contact_points(self) -> None:
         g = self._geometry
@@ -750,8 +756,14 @@ class ExplorationFsm:
     def _allocate_window(self, sample_period: float) -> None:
         """(Re)allocate the HIT_1 -> HIT_2 strain log for strain_window_max_s of samples."""
         rows = max(1, int(math.ceil(self._params.strain_window_max_s / sample_period - 1e-9)))
-        if self._window is None or self._window.shape[0] != rows:
-            self._window = np.zeros((rows, 2 * self._num_whiskers), dtype=np.float32)
         if self._window_period != sample_period:
             self._window_rows = 0
+        if self._window is None or self._window.shape[0] != rows:
+            # A cap changed while logging keeps the samples logged so far (up to the new cap).
+            kept = min(self._window_rows, rows)
+            window = np.zeros((rows, 2 * self._num_whiskers), dtype=np.float32)
+            if kept:
+                window[:kept] = self._window[:kept]
+            self._window = window
+            self._window_rows = kept
         self._window_period = sample_period

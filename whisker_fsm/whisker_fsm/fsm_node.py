@@ -237,8 +237,15 @@ class FsmNode(Node):
         if self._info is not None and all(
                 list(a) == list(b) for a, b in zip(arrays, (self._info.base_x, self._info.base_y,
                                                             self._info.yaw, self._info.length),
-                                                   strict=True)) \
-                and msg.contact_radius == self._info.contact_radius:
+                                                   strict=True)):
+            if msg.contact_radius != self._info.contact_radius:
+                # Same mounts, new radius (sim_whiskers' live contact_radius): a parameter
+                # change from the next step, not a restart that would break the odometry chain.
+                self._info = msg
+                self._fsm.set_params(self._effective_params())
+                self.get_logger().info(
+                    f'/whisker/info contact radius {msg.contact_radius:.3f} m: effective as '
+                    f'{self._fsm.params.contact_radius:.3f} m from the next step')
             return
         try:
             geometry = WhiskerGeometry.from_any(arrays)
