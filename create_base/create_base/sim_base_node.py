@@ -60,6 +60,14 @@ def _sec_nsec(t_ns: int) -> tuple[int, int]:
     return t_ns // 1_000_000_000, t_ns % 1_000_000_000
 
 
+def _diagonal_covariance(*variances: float) -> list[float]:
+    """A row-major 6 x 6 covariance (x, y, z, roll, pitch, yaw) with the given diagonal."""
+    cov = [0.0] * 36
+    for i, var in enumerate(variances):
+        cov[7 * i] = float(var)
+    return cov
+
+
 class SimBaseNode(Node):
     """Adapter from /cmd_vel and parameters to DiffDriveSim, OdometryNoise and the integrator."""
 
@@ -382,24 +390,12 @@ class SimBaseNode(Node):
         var_xy, var_yaw = self.odometry.variance(self.noise.trans_fraction,
                                                  self.noise.rot_fraction)
         big = UNUSED_COVARIANCE
-        msg.pose.covariance = [
-            var_xy, 0.0, 0.0, 0.0, 0.0, 0.0,
-            0.0, var_xy, 0.0, 0.0, 0.0, 0.0,
-            0.0, 0.0, big, 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, big, 0.0, 0.0,
-            0.0, 0.0, 0.0, 0.0, big, 0.0,
-            0.0, 0.0, 0.0, 0.0, 0.0, var_yaw]
+        msg.pose.covariance = _diagonal_covariance(var_xy, var_xy, big, big, big, var_yaw)
         msg.twist.twist.linear.x = float(v)
         msg.twist.twist.angular.z = float(w)
         var_v = (self.noise.trans_fraction * v) ** 2 + TWIST_VARIANCE_FLOOR
         var_w = (self.noise.rot_fraction * w) ** 2 + TWIST_VARIANCE_FLOOR
-        msg.twist.covariance = [
-            var_v, 0.0, 0.0, 0.0, 0.0, 0.0,
-            0.0, big, 0.0, 0.0, 0.0, 0.0,
-            0.0, 0.0, big, 0.0, 0.0, 0.0,
-            0.0, 0.0, 0.0, big, 0.0, 0.0,
-            0.0, 0.0, 0.0, 0.0, big, 0.0,
-            0.0, 0.0, 0.0, 0.0, 0.0, var_w]
+        msg.twist.covariance = _diagonal_covariance(var_v, big, big, big, big, var_w)
         self.odom_pub.publish(msg)
 
     def _publish_bumper(self, now_ns: int, sec: int, nsec: int, left: bool,

@@ -272,3 +272,21 @@ def test_clock_waits_for_the_strain_stream_then_runs_free(make) -> None:
     assert h.sim_time() <= 0.35 + 1e-9
     # A silent stream for longer than pace_timeout_s: the clock runs free.
     assert h.spin_until(lambda: h.sim_time() > 1.0, wall_timeout=4.0)
+
+
+def test_odometry_covariance_is_diagonal_and_grows_with_distance(make) -> None:
+    h = make(Parameter('odom_trans_noise', value=0.05), Parameter('cmd_vel_timeout_s', value=5.0))
+    drive = h.drive(0.1, 0.0)
+    assert h.spin_until(lambda: len(h.odoms) > 5, 10.0)
+    t_start = h.sim_time()
+    assert h.spin_until(lambda: h.sim_time() > t_start + 1.0, 10.0, drive)
+    h.spin_until(lambda: False, 0.05)
+    first, last = np.asarray(h.odoms[0].pose.covariance), np.asarray(h.odoms[-1].pose.covariance)
+    for cov in (first, last, np.asarray(h.odoms[-1].twist.covariance)):
+        matrix = cov.reshape(6, 6)
+        assert np.all(matrix[~np.eye(6, dtype=bool)] == 0.0)
+        assert np.all(np.diag(matrix)[2:5] == 1e6)      # z, roll, pitch: unused
+    assert last[0] == last[7] > first[0]                 # x and y variance grow as it drives
+    # One straight segment: variance = (5 % of the distance driven)^2.
+    driven = h.odoms[-1].pose.pose.position.x - h.odoms[0].pose.pose.position.x
+    assert last[0] == pytest.approx((0.05 * driven) ** 2, rel=0.05)
