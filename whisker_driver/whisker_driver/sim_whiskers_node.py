@@ -20,6 +20,7 @@ import math
 from builtin_interfaces.msg import Time
 from create_base.arena import ArenaError, load_arena
 from create_base.geometry import quaternion_to_yaw, wrap_angle
+from create_base.node_main import spin_node
 from create_base.node_parameters import (
     FLOAT,
     FLOATS,
@@ -34,9 +35,6 @@ from create_base.node_parameters import (
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -396,26 +394,8 @@ class SimWhiskersNode(Node):
         self._publish_blocks(flush)
 
 
-def main(args=None) -> None:
-    node = None
-    try:
-        rclpy.init(args=args)
-        node = SimWhiskersNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterException as exc:
-        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
-        rclpy.logging.get_logger('sim_whiskers').fatal(f'invalid parameter: {exc}')
-        raise SystemExit(1) from None
-    except RuntimeError:
-        # rclpy can fail to take a message when Ctrl-C shuts the context down mid-take.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> None:
+    spin_node(SimWhiskersNode, 'sim_whiskers', args)
 
 
 if __name__ == '__main__':

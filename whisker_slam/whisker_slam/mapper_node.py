@@ -15,6 +15,7 @@ import math
 
 from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
 from create_base.grid import GridSpec
+from create_base.node_main import spin_node
 from create_base.node_parameters import (
     FLOAT,
     FLOATS,
@@ -29,9 +30,7 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceSt
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -398,22 +397,8 @@ class MapperNode(Node):
         return self._filter
 
 
-def main(args=None) -> None:
-    node = None
-    try:
-        rclpy.init(args=args)
-        node = MapperNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterException as exc:
-        # A refused parameter override at start-up: say which and stop rather than run wrong.
-        rclpy.logging.get_logger('mapper').fatal(f'invalid parameter: {exc}')
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> None:
+    spin_node(MapperNode, 'mapper', args)
 
 
 if __name__ == '__main__':

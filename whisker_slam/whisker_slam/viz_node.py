@@ -15,14 +15,12 @@ import math
 from pathlib import Path
 import uuid
 
+from create_base.node_main import spin_node
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -789,21 +787,7 @@ class VizNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    node = None
-    try:
-        rclpy.init(args=args)
-        node = VizNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterException as exc:
-        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
-        rclpy.logging.get_logger('viz').fatal(f'invalid parameter: {exc}')
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(VizNode, 'viz', args)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,38 @@
+"""The stack's shared `main()` for nodes that spin with rclpy's default executor.
+
+It is the Jazzy pattern of ros2/examples (init, spin, ExternalShutdownException, destroy,
+try_shutdown) plus what every node of this stack promises: a wrongly typed or out-of-range
+parameter override at start-up stops the node with one FATAL line naming the parameter and exit
+code 1, never a traceback. Node support, not a core: it imports rclpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+def spin_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
+    """Create the node with `make_node()` and spin it until Ctrl-C or shutdown."""
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterException as exc:
+        rclpy.logging.get_logger(name).fatal(f'invalid parameter: {exc}')
+        raise SystemExit(1) from None
+    except RuntimeError:
+        # rclpy can fail to take a message when Ctrl-C shuts the context down mid-take.
+        if rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
