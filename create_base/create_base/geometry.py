@@ -116,3 +116,12 @@ def quaternion_to_yaw(
     norm2 = qx * qx + qy * qy + qz * qz + qw * qw
     cosy_cosp = norm2 - 2.0 * (qy * qy + qz * qz)
     return wrap_angle(np.arctan2(siny_cosp, cosy_cosp))
+
+
+def pose_to_xy_yaw(pose) -> np.ndarray:
+    """(x, y, yaw) of anything shaped like geometry_msgs/Pose (.position, .orientation).
+
+    Duck-typed so that this module stays free of ROS imports; rosbags' messages work too.
+    """
+    p, q = pose.position, pose.orientation
+    return np.array([p.x, p.y, float(quaternion_to_yaw(q.x, q.y, q.z, q.w))])

@@ -95,3 +95,13 @@ def test_quaternion_round_trip():
     assert quaternion_to_yaw(*q) == pytest.approx(0.7)
     # A non-normalised quaternion gives the same yaw.
     assert quaternion_to_yaw(*(3.0 * np.array(q))) == pytest.approx(0.7)
+
+
+def test_pose_to_xy_yaw_reads_a_pose_message_shape() -> None:
+    from types import SimpleNamespace
+
+    from create_base.geometry import pose_to_xy_yaw, yaw_to_quaternion
+    qx, qy, qz, qw = yaw_to_quaternion(2.0)
+    pose = SimpleNamespace(position=SimpleNamespace(x=0.5, y=-0.25, z=0.0),
+                           orientation=SimpleNamespace(x=qx, y=qy, z=qz, w=qw))
+    np.testing.assert_allclose(pose_to_xy_yaw(pose), [0.5, -0.25, 2.0], atol=1e-12)

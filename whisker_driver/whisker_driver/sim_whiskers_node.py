@@ -19,7 +19,7 @@ import math
 
 from builtin_interfaces.msg import Time
 from create_base.arena import ArenaError, load_arena
-from create_base.geometry import quaternion_to_yaw, wrap_angle
+from create_base.geometry import pose_to_xy_yaw, wrap_angle
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
     FLOAT,
@@ -322,9 +322,7 @@ class SimWhiskersNode(Node):
         self.poses_received += 1
         if not self._warn_frame(msg.header.frame_id):
             return
-        q = msg.pose.orientation
-        pose = np.array([msg.pose.position.x, msg.pose.position.y,
-                         float(quaternion_to_yaw(q.x, q.y, q.z, q.w))])
+        pose = pose_to_xy_yaw(msg.pose)
         if not np.all(np.isfinite(pose)):
             self.get_logger().warn('ignoring a non-finite ground-truth pose',
                                    throttle_duration_sec=5.0)

@@ -13,7 +13,7 @@ import array
 from collections import deque
 import math
 
-from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
+from create_base.geometry import pose_to_xy_yaw, yaw_to_quaternion
 from create_base.grid import GridSpec
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
@@ -277,9 +277,7 @@ class MapperNode(Node):
     # -- inputs --------------------------------------------------------------------------------
 
     def _on_truth_pose(self, msg: PoseStamped) -> None:
-        q = msg.pose.orientation
-        pose = np.array([msg.pose.position.x, msg.pose.position.y,
-                         float(quaternion_to_yaw(q.x, q.y, q.z, q.w))])
+        pose = pose_to_xy_yaw(msg.pose)
         if not np.all(np.isfinite(pose)):
             self.get_logger().warn('ignoring a non-finite ground-truth pose',
                                    throttle_duration_sec=5.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from create_base.arena import ground_truth_grid, load_arena
-from create_base.geometry import quaternion_to_yaw
+from create_base.geometry import pose_to_xy_yaw
 from create_base.grid import GridSpec
 import numpy as np
 
@@ -29,11 +29,6 @@ SUMMARY_TOPICS = ('/map', '/estimated_pose', '/ground_truth/pose', '/fsm/observa
 
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def _pose(msg_pose) -> tuple[float, float, float]:
-    q = msg_pose.orientation
-    return msg_pose.position.x, msg_pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)
 
 
 def match_poses(estimates: np.ndarray, truth: np.ndarray,
@@ -116,9 +111,9 @@ def summarize_run(run_dir: Path, arena_name: str, grid: GridSpec = GridSpec(),
         if topic == '/map':
             last_map = msg
         elif topic == '/estimated_pose':
-            estimates.append((_stamp(msg), *_pose(msg.pose.pose)))
+            estimates.append((_stamp(msg), *pose_to_xy_yaw(msg.pose.pose)))
         elif topic == '/ground_truth/pose':
-            truth.append((_stamp(msg), *_pose(msg.pose)))
+            truth.append((_stamp(msg), *pose_to_xy_yaw(msg.pose)))
         elif topic == '/fsm/observation':
             steps += 1
         elif topic == '/fsm/transition':
