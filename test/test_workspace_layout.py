@@ -14,11 +14,12 @@ PYTHON_PACKAGES = {
     'create_base': ['sim_base', 'base'],
     'whisker_driver': ['sim_whiskers', 'driver'],
     'whisker_fsm': ['fsm'],
-    'whisker_slam': ['mapper', 'recorder', 'viz', 'trial'],
+    'whisker_slam': ['mapper', 'recorder', 'player', 'viz', 'map_saver', 'trial', 'evaluate',
+                     'map_bag', 'bag_to_rrd'],
     'whisker_templates': ['collect', 'classifier', 'collect_sim', 'train', 'evaluate'],
 }
 # Command-line programs (no node, so no config YAML).
-RUNNERS = {'trial', 'collect_sim', 'train', 'evaluate'}
+RUNNERS = {'trial', 'collect_sim', 'train', 'evaluate', 'map_bag', 'bag_to_rrd'}
 
 
 def test_top_level_folders() -> None:

@@ -29,6 +29,8 @@ NODES = (
     ('whisker_fsm', 'fsm', 'whisker_fsm.fsm_node', 'FsmNode'),
     ('whisker_slam', 'mapper', 'whisker_slam.mapper_node', 'MapperNode'),
     ('whisker_slam', 'recorder', 'whisker_slam.recorder_node', 'RecorderNode'),
+    ('whisker_slam', 'player', 'whisker_slam.player_node', 'PlayerNode'),
+    ('whisker_slam', 'map_saver', 'whisker_slam.map_saver_node', 'MapSaverNode'),
     ('whisker_slam', 'viz', 'whisker_slam.viz_node', 'VizNode'),
     ('whisker_templates', 'collect', 'whisker_templates.collect_node', 'CollectNode'),
     ('whisker_templates', 'classifier', 'whisker_templates.classifier_node', 'ClassifierNode'),
@@ -64,6 +66,10 @@ def node_table(package: str, executable: str, module: str, cls: str) -> str:
         fresh = str(Path(tempfile.mkdtemp(prefix='param_tables_')) / 'out')
         if executable == 'recorder':
             extra['parameter_overrides'] = [rclpy.parameter.Parameter('output', value=fresh)]
+        if executable == 'player':
+            # Any small bag will do: the table shows the declared default ('').
+            sample = next(iter(sorted((ROOT / 'bags' / 'templates' / 'sim').iterdir())))
+            extra['parameter_overrides'] = [rclpy.parameter.Parameter('bag', value=str(sample))]
         if executable == 'collect':
             extra['parameter_overrides'] = [rclpy.parameter.Parameter('output_dir', value=fresh)]
         node_class = getattr(importlib.import_module(module), cls)
@@ -74,7 +80,7 @@ def node_table(package: str, executable: str, module: str, cls: str) -> str:
         for name in names:
             param = node._parameters[name]   # get_parameter() refuses unset ones
             desc = node.describe_parameter(name)
-            if name == 'output':
+            if name == 'output' or (executable == 'player' and name == 'bag'):
                 default = "''"
             elif executable == 'collect' and name == 'output_dir':
                 # Overridden above; the table shows the declared default.

@@ -10,14 +10,14 @@ echo "== ruff"
 ruff check --no-cache .
 packages=(create_base whisker_driver whisker_fsm whisker_slam whisker_templates)
 src_path="$(IFS=:; echo "${packages[*]/#/$root/}")"
-export PYTHONPATH="$src_path${PYTHONPATH:+:$PYTHONPATH}"
+export PYTHONPATH="$src_path:$root/tools/ros2_fallback${PYTHONPATH:+:$PYTHONPATH}"
 # DDS tests pick their own domain ids; keep every test on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 test_dirs=()
 for p in "${packages[@]}"; do
   [ -d "$p/test" ] && test_dirs+=("$p/test")
 done
-test_dirs+=(test)
+test_dirs+=(test tools/ros2_fallback/test)
 echo "== docs/parameters.md matches the nodes' declared parameters"
 python tools/param_tables.py --check
 echo "== pytest"

@@ -49,3 +49,42 @@ colcon --log-base "$root/log" build --base-paths "$root" "${select[@]}" \
   --event-handlers console_cohesion- summary+ \
   --cmake-args "${cmake_args[@]}" 2>&1 | grep -v "doesn't contain any 'local_setup" || {
   echo "colcon build failed: see $root/log/latest_build" >&2; exit 1; }
+
+# `ros2` where ros2cli is absent (ROS 2 from wheels): $venv/bin/ros2 launches tools/ros2_fallback.
+# Written only when no real ros2 is on PATH (outside the venv) and no ROS is sourced; a real
+# ros2 in the venv is never overwritten, and the launcher defers to one found later on PATH.
+launcher="$venv/bin/ros2"
+launcher_marker='ros2_fallback launcher (tools/setup.sh)'
+path_outside_venv="$(printf '%s' "$PATH" | tr ':' '\n' | { grep -vxF "$venv/bin" || true; } \
+  | paste -sd: -)"
+real_ros2="$(PATH="$path_outside_venv" command -v ros2 || true)"
+if [ -e "$launcher" ] && ! grep -qF "$launcher_marker" "$launcher"; then
+  echo "== $launcher is a real ros2: left as it is"
+elif [ -n "$real_ros2" ] || [ -n "${ROS_DISTRO:-}" ]; then
+  echo "== ros2 comes from ${real_ros2:-ROS $ROS_DISTRO}: no ros2_fallback launcher"
+  if [ -n "$real_ros2" ] && [ -e "$launcher" ]; then rm -f "$launcher"; fi
+else
+  cat > "$launcher" <<LAUNCHER
+#!/usr/bin/env bash
+# $launcher_marker: \`ros2 ...\` = python -m ros2_fallback
+# (run, node, topic, param, bag). A real ros2 found later on PATH is run instead.
+here="\$(cd "\$(dirname "\${BASH_SOURCE[0]}")" && pwd)"
+IFS=: read -r -a dirs <<< "\$PATH"
+for dir in "\${dirs[@]}"; do
+  [ -n "\$dir" ] && [ "\$(cd "\$dir" 2>/dev/null && pwd)" != "\$here" ] || continue
+  if [ -f "\$dir/ros2" ] && [ -x "\$dir/ros2" ] \\
+      && ! grep -qF '$launcher_marker' "\$dir/ros2" 2>/dev/null; then
+    exec "\$dir/ros2" "\$@"
+  fi
+done
+# Outside \`source tools/env.sh\`, get the workspace's environment first.
+if [ -z "\${WHISKER_ROOT:-}" ]; then
+  # shellcheck disable=SC1091
+  source '$root/tools/env.sh'
+fi
+export PYTHONPATH='$root/tools/ros2_fallback'"\${PYTHONPATH:+:\$PYTHONPATH}"
+exec '$venv/bin/python' -m ros2_fallback "\$@"
+LAUNCHER
+  chmod +x "$launcher"
+  echo "== wrote $launcher (ros2_fallback: no ros2cli here)"
+fi

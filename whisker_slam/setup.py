@@ -24,9 +24,13 @@ setup(
         'console_scripts': [
             'mapper = whisker_slam.mapper_node:main',
             'recorder = whisker_slam.recorder_node:main',
+            'player = whisker_slam.player_node:main',
             'viz = whisker_slam.viz_node:main',
             'trial = whisker_slam.trial:main',
             'evaluate = whisker_slam.evaluate_cli:main',
+            'map_bag = whisker_slam.map_bag_cli:main',
+            'map_saver = whisker_slam.map_saver_node:main',
+            'bag_to_rrd = whisker_slam.bag_to_rrd_cli:main',
         ],
     },
 )

@@ -15,8 +15,9 @@ sim_base:
     odom_rot_noise: 0.02
     # Seed of the odometry noise generator (-1 = fresh random seed). Read-only.
     seed: 0
-    # Simulation ticks per simulated second (Hz, 10..2000). Read-only.
-    tick_rate_hz: 100
+    # Simulation ticks per simulated second (Hz, 10..2000): the FSM's 50 Hz control rate (a real
+    # Create streams its sensors every 15 ms). Read-only.
+    tick_rate_hz: 50
     # Simulated seconds per wall-clock second (0.1..50); only with publish_clock. Live.
     real_time_factor: 1.0
     # true: this node owns simulated time and publishes /clock (start the other nodes with

@@ -54,6 +54,8 @@ _OPTIONAL_KEYS = ('description',)
 _OBSTACLE_KEYS = ('name', 'polygon')
 # Work arrays of ray casts and point tests are cut into blocks of about this many elements.
 _BLOCK_ELEMENTS = 1 << 21
+#: [m] node spacing of the grid behind Arena.clearance_floor
+CLEARANCE_FIELD_STEP = 0.02
 
 
 class ArenaError(ValueError):
@@ -337,6 +339,33 @@ class Arena:
         pts = _as_points(points)
         dist, _ = self.nearest_boundary(pts)
         return np.where(self.is_solid(pts), 0.0, dist)
+
+    @cached_property
+    def _clearance_field(self) -> tuple[np.ndarray, float]:
+        """Clearance (ny, nx) at the nodes of a CLEARANCE_FIELD_STEP grid over the bounds."""
+        step = CLEARANCE_FIELD_STEP
+        xmin, ymin, xmax, ymax = self.bounds
+        xs = xmin + step * np.arange(int(math.ceil((xmax - xmin) / step)) + 1)
+        ys = ymin + step * np.arange(int(math.ceil((ymax - ymin) / step)) + 1)
+        nodes = np.stack(np.meshgrid(xs, ys), axis=-1)
+        field = self.clearance(nodes)
+        field.setflags(write=False)
+        return field, step
+
+    def clearance_floor(self, points: ArrayLike) -> np.ndarray:
+        """A cheap lower bound (...) on `clearance`, for skip tests on hot paths.
+
+        Clearance is the distance to the solid set, so it changes by at most the distance moved
+        (1-Lipschitz): the value at the nearest node of a precomputed grid, less the distance
+        to that node, never exceeds the exact clearance.
+        """
+        pts = _as_points(points)
+        field, step = self._clearance_field
+        xmin, ymin = self.bounds[0], self.bounds[1]
+        ix = np.clip(np.rint((pts[..., 0] - xmin) / step), 0, field.shape[1] - 1).astype(int)
+        iy = np.clip(np.rint((pts[..., 1] - ymin) / step), 0, field.shape[0] - 1).astype(int)
+        off = np.hypot(pts[..., 0] - (xmin + ix * step), pts[..., 1] - (ymin + iy * step))
+        return np.maximum(field[iy, ix] - off, 0.0)
 
     @cached_property
     def _obstacle_segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -3,6 +3,12 @@
 A bag is a folder with ``metadata.yaml`` and one ``.mcap`` file, the layout ``ros2 bag`` writes
 (rosbag2 metadata version 9), so the recordings open in ``ros2 bag``, Foxglove and rosbags alike.
 Messages are written as the serialized CDR bytes they arrived in: the recorder never decodes them.
+
+Crash safety: messages collect in an MCAP chunk in memory; a chunk is written and flushed to the
+operating system as soon as it is full (``chunk_size_bytes``) or ``flush()`` is called, so a
+killed writer (kill -9, power kept) leaves every finished chunk on disk. metadata.yaml and the
+MCAP summary are written by ``close()`` only; ``create_base.bag_repair.reindex_bag`` (``ros2 bag
+reindex``) rebuilds both from the finished chunks of a truncated .mcap.
 """
 
 from __future__ import annotations
@@ -41,6 +47,12 @@ WHISKER_MSGS = 'whisker_msgs'
 DURATION_INFINITE_NS = 2**63 - 1
 
 _FOOTER_MAGIC = b'\x89MCAP0\r\n'
+#: Largest MCAP chunk (uncompressed bytes) BagWriter keeps in memory: the rosbags MCAP writer
+#: closes a chunk itself once it passes 1 MiB, so smaller values only are honoured.
+MAX_CHUNK_SIZE = 1 << 20
+#: Smallest chunk size accepted (smaller chunks cost more index than data).
+MIN_CHUNK_SIZE = 1 << 10
+_REINDEX_HINT = 'run `ros2 bag reindex {bag}` to recover the finished chunks'
 
 
 class BagError(Exception):
@@ -239,12 +251,20 @@ class BagWriter:
 
     def __init__(self, path: str | os.PathLike, typestore: Typestore, *,
                  compress_chunks: bool = False,
-                 custom_data: Mapping[str, str] | None = None) -> None:
+                 custom_data: Mapping[str, str] | None = None,
+                 chunk_size_bytes: int = MAX_CHUNK_SIZE) -> None:
         """``compress_chunks`` zstd-compresses the MCAP chunks (the MCAP storage's own
         compression, which ``ros2 bag`` and every MCAP reader undo transparently);
-        ``custom_data`` goes into metadata.yaml's ``custom_data`` (strings only)."""
+        ``custom_data`` goes into metadata.yaml's ``custom_data`` (strings only);
+        ``chunk_size_bytes`` (MIN_CHUNK_SIZE..MAX_CHUNK_SIZE) is the uncompressed size at which
+        a chunk is finished and flushed: at most that much is lost when the writer is killed."""
         self.path = Path(path)
         self._typestore = typestore
+        if (isinstance(chunk_size_bytes, bool) or not isinstance(chunk_size_bytes, int)
+                or not MIN_CHUNK_SIZE <= chunk_size_bytes <= MAX_CHUNK_SIZE):
+            raise BagWriteError(f'{self.path}: chunk_size_bytes must be an integer in '
+                                f'[{MIN_CHUNK_SIZE}, {MAX_CHUNK_SIZE}], got {chunk_size_bytes!r}')
+        self._chunk_size = chunk_size_bytes
         if self.path.exists() or self.path.is_symlink():
             raise BagWriteError(
                 f'{self.path} exists already: refusing to overwrite recorded data '
@@ -262,6 +282,17 @@ class BagWriter:
             self._writer.open()
         except (WriterError, OSError) as err:
             raise BagWriteError(f'{self.path}: cannot create bag: {err}') from err
+        # The rosbags MCAP storage keeps the open chunk in memory (``chunk``), appends finished
+        # chunk indexes to ``chunks`` and writes through a buffered file (``bio``); BagWriter
+        # finishes chunks earlier and flushes that file so finished chunks survive a crash.
+        storage = self._writer.storage
+        if not all(hasattr(storage, name) for name in ('chunk', 'chunks', 'bio', 'close_chunk')):
+            self._writer.abort()
+            raise BagWriteError(f'{self.path}: this rosbags version ({type(storage)}) does not '
+                                'expose the MCAP chunk state BagWriter needs for crash safety')
+        self._storage = storage
+        self._flushed_chunks = 0
+        self._flush_file()  # the MCAP magic and header: a valid start even if killed now
         self._connections: dict[str, Connection] = {}
         self._counts: dict[str, int] = {}
         self._closed = False
@@ -274,6 +305,15 @@ class BagWriter:
     @property
     def closed(self) -> bool:
         return self._closed
+
+    @property
+    def chunk_size_bytes(self) -> int:
+        return self._chunk_size
+
+    @property
+    def chunks_written(self) -> int:
+        """Finished chunks on disk so far."""
+        return len(self._storage.chunks) if not self._closed else self._flushed_chunks
 
     @property
     def message_counts(self) -> dict[str, int]:
@@ -330,6 +370,32 @@ class BagWriter:
             raise BagWriteError(f'{self.path}: {topic}: negative timestamp {timestamp}')
         self._writer.write(connection, timestamp, data)
         self._counts[topic] += 1
+        storage = self._storage
+        if len(storage.chunks) != self._flushed_chunks:  # rosbags finished a chunk itself
+            self._flush_file()
+        elif storage.chunk.bio.tell() >= self._chunk_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Finish the open chunk (if it holds messages) and hand the file to the OS.
+
+        Called on a timer by the recorder so that a quiet topic is not held in memory for
+        long; the data survive the process being killed (not a power cut: no fsync).
+        """
+        self._check_open()
+        if self._storage.chunk.msgs:
+            try:
+                self._storage.close_chunk()
+            except OSError as err:
+                raise BagWriteError(f'{self.path}: cannot write chunk: {err}') from err
+        self._flush_file()
+
+    def _flush_file(self) -> None:
+        try:
+            self._storage.bio.flush()
+        except OSError as err:
+            raise BagWriteError(f'{self.path}: cannot write chunk: {err}') from err
+        self._flushed_chunks = len(self._storage.chunks)
 
     def close(self) -> None:
         """Write the MCAP summary and metadata.yaml; further calls do nothing."""
@@ -340,6 +406,8 @@ class BagWriter:
             self._writer.close()
         except (WriterError, OSError) as err:
             raise BagWriteError(f'{self.path}: cannot finish bag: {err}') from err
+        finally:
+            self._flushed_chunks = len(self._storage.chunks)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -369,7 +437,9 @@ def _load_metadata(bag: Path) -> dict:
         raise BagReadError(f'{bag}: not a bag folder (expected a folder with metadata.yaml)')
     meta_path = bag / 'metadata.yaml'
     if not meta_path.is_file():
-        raise BagReadError(f'{meta_path}: missing (was the recording closed cleanly?)')
+        hint = (f'; if the recording crashed, {_REINDEX_HINT.format(bag=bag)}'
+                if any(bag.glob('*.mcap')) else '')
+        raise BagReadError(f'{meta_path}: missing (was the recording closed cleanly?){hint}')
     try:
         document = YAML(typ='safe').load(meta_path.read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError, YAMLError) as err:
@@ -411,7 +481,8 @@ def _check_mcap(path: Path) -> None:
         raise BagReadError(f'{path}: not an MCAP file (bad magic)')
     if tail != _FOOTER_MAGIC:
         raise BagReadError(
-            f'{path}: truncated MCAP file ({size} bytes, no footer; the recording did not close)'
+            f'{path}: truncated MCAP file ({size} bytes, no footer; the recording did not '
+            f'close): {_REINDEX_HINT.format(bag=path.parent)}'
         )
 
 
@@ -464,7 +535,8 @@ def _iter_raw(
             for connection, timestamp, data in reader.messages(connections=connections):
                 yield connection.topic, connection.msgtype, timestamp, data
         except _READ_ERRORS as err:
-            raise BagReadError(f'{where}: corrupt MCAP data: {err}') from err
+            raise BagReadError(f'{where}: corrupt MCAP data: {err} '
+                               f'({_REINDEX_HINT.format(bag=bag)})') from err
     finally:
         reader.close()
 
@@ -544,3 +616,30 @@ def bag_custom_data(path: str | os.PathLike) -> dict[str, str]:
     if not isinstance(data, dict):
         raise BagReadError(f'{bag / "metadata.yaml"}: custom_data is not a mapping')
     return {str(key): str(value) for key, value in data.items()}
+
+
+def bag_metadata(path: str | os.PathLike) -> dict:
+    """The ``rosbag2_bagfile_information`` of a bag whose .mcap files are all complete.
+
+    Raises BagReadError naming the file for a missing or broken metadata.yaml, a listed file
+    that is missing, not MCAP or truncated (with the ``ros2 bag reindex`` hint).
+    """
+    bag = Path(path)
+    info = _load_metadata(bag)
+    for name in info['relative_file_paths']:
+        _check_mcap(bag / Path(name).name)
+    return info
+
+
+def bag_time_range(path: str | os.PathLike) -> tuple[int, int]:
+    """``(start_ns, end_ns)`` of a bag's messages, from its metadata.yaml."""
+    bag = Path(path)
+    info = _load_metadata(bag)
+    try:
+        start = int(info['starting_time']['nanoseconds_since_epoch'])
+        duration = int(info['duration']['nanoseconds'])
+    except (KeyError, TypeError, ValueError) as err:
+        raise BagReadError(
+            f'{bag / "metadata.yaml"}: bad starting_time / duration: {err}'
+        ) from err
+    return start, start + max(duration, 0)

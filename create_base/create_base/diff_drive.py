@@ -154,7 +154,9 @@ class DiffDriveSim:
         end = integrate_unicycle(start, d_trans, d_rot)
         radius = self.model.body_radius
         long_path = abs(d_trans) > 0.25 * radius
-        if d_trans == 0.0 or not (self._collides(end) or (long_path and np.any(
+        # The path stays within |d_trans| of the start, so a start this clear cannot collide.
+        clear = float(self.arena.clearance_floor(start[:2])) > radius + abs(d_trans)
+        if d_trans == 0.0 or clear or not (self._collides(end) or (long_path and np.any(
                 self._collides(self._path_samples(start, d_trans, d_rot)[1])))):
             # A pure rotation keeps the disc where it is: it can never collide.
             self._pose = end

@@ -120,11 +120,15 @@ class Graph:
             cmd += ['--params-file', str(base)]
         return cmd + ['--params-file', str(self.params_file)]
 
-    def start(self, node: str) -> None:
-        log = open(self.log_file(node), 'wb')  # noqa: SIM115 (lives with proc)
+    def start(self, node: str, *, prefix: Sequence[str] = (),
+              ros_args: Sequence[str] = ()) -> None:
+        """Start one node; `prefix` wraps its command (e.g. ``ip netns exec NS``), `ros_args`
+        are appended after the params files (e.g. ``-p resume:=true`` for a restart, or a
+        remapping). A node started again replaces its process entry and appends to its log."""
+        log = open(self.log_file(node), 'ab')  # noqa: SIM115 (lives with proc)
         self.processes[node] = subprocess.Popen(
-            self.command(node), stdout=log, stderr=subprocess.STDOUT, env=self.env,
-            start_new_session=True)
+            [*prefix, *self.command(node), *ros_args], stdout=log, stderr=subprocess.STDOUT,
+            env=self.env, start_new_session=True)
 
     def dead(self) -> list[str]:
         return [n for n, p in self.processes.items() if p.poll() is not None]

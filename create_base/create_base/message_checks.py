@@ -2,9 +2,27 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 
-__all__ = ['strain_block_problem']
+__all__ = ['Rejection', 'stamp_seconds', 'strain_block_problem']
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """Why one input message (or part of it) was refused: what each node logs and counts."""
+
+    reason: str         # the node's reason key (counted on /diagnostics)
+    field: str          # the message field at fault
+    detail: str         # what was wrong with it
+
+    def describe(self, what: str) -> str:
+        return f'{what} rejected ({self.reason}): {self.field}: {self.detail}'
+
+
+def stamp_seconds(stamp) -> float:
+    """[s] of a builtin_interfaces/Time (sec, nanosec)."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
 
 
 def strain_block_problem(msg, num_whiskers: int) -> str | None:

@@ -27,16 +27,35 @@ def make_events_executor():
     return EventsExecutor()
 
 
-def spin_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
-    """Create the node with `make_node()` and spin it until Ctrl-C or shutdown."""
+def spin_node(
+    make_node: Callable[[], Node], name: str, args: list[str] | None = None, *,
+    run: Callable[[Node], int | None] | None = None,
+    startup_errors: tuple[type[Exception], ...] = (),
+    parameter_errors: tuple[type[Exception], ...] = (),
+) -> int:
+    """Create the node with `make_node()` and spin it until Ctrl-C or shutdown.
+
+    `run(node)`, when given, replaces rclpy.spin (e.g. spin until a bag is played) and returns
+    the exit status (None = 0). `make_node()` raising one of `startup_errors` (e.g. a missing
+    bag) is one FATAL line with its message and exit 1, like a ParameterException or one of
+    `parameter_errors` (FATAL 'invalid parameter: ...'). Returns the exit status.
+    """
     node = None
+    status = 0
     try:
         rclpy.init(args=args)
-        node = make_node()
-        rclpy.spin(node)
+        try:
+            node = make_node()
+        except startup_errors as exc:
+            rclpy.logging.get_logger(name).fatal(str(exc))
+            raise SystemExit(1) from None
+        if run is None:
+            rclpy.spin(node)
+        else:
+            status = run(node) or 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ParameterException as exc:
+    except (ParameterException, *parameter_errors) as exc:
         rclpy.logging.get_logger(name).fatal(f'invalid parameter: {exc}')
         raise SystemExit(1) from None
     except RuntimeError:
@@ -47,3 +66,4 @@ def spin_node(make_node: Callable[[], Node], name: str, args: list[str] | None =
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return status

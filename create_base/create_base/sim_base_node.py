@@ -169,7 +169,7 @@ class SimBaseNode(Node):
         self.declare_parameter('seed', 0, desc(
             'seed of the odometry noise generator; -1 = a fresh random seed', True,
             integer_range=[IntegerRange(from_value=-1, to_value=2**31 - 1, step=1)]))
-        self.declare_parameter('tick_rate_hz', 100, desc(
+        self.declare_parameter('tick_rate_hz', 50, desc(
             'simulation ticks per simulated second (Hz)', True,
             integer_range=[IntegerRange(from_value=10, to_value=2000, step=1)]))
         self.declare_parameter('real_time_factor', 1.0, desc(

@@ -9,6 +9,7 @@ import pytest
 from create_base.arena import (
     ARENA_DIR,
     BODY_RADIUS,
+    CLEARANCE_FIELD_STEP,
     Arena,
     ArenaError,
     gaussian_kernel,
@@ -189,6 +190,23 @@ def test_circle_collides(box_arena: Arena):
 def test_clearance(box_arena: Arena):
     c = box_arena.clearance(np.array([[0.0, 0.2], [0.2, 0.2], [-0.4, -0.3]]))
     np.testing.assert_allclose(c, [0.1, 0.0, 0.1])
+
+
+@pytest.mark.parametrize('name', ['paper_1m25', 'open_2m5'])
+def test_clearance_floor_is_a_tight_lower_bound(name: str):
+    # The skip tests of the strain model and the base rely on it never exceeding the truth.
+    arena = load_arena(name)
+    rng = np.random.default_rng(4)
+    xmin, ymin, xmax, ymax = arena.outer_bounds
+    points = np.stack((rng.uniform(xmin - 0.1, xmax + 0.1, 20000),
+                       rng.uniform(ymin - 0.1, ymax + 0.1, 20000)), axis=1)
+    exact = arena.clearance(points)
+    floor = arena.clearance_floor(points)
+    assert np.all(floor <= exact + 1e-12)
+    assert np.all(floor >= 0.0)
+    # Tight enough to be useful: within one grid node's reach of the truth.
+    assert np.all(exact - floor <= 2.0 * CLEARANCE_FIELD_STEP + 0.1 * np.sqrt(2) + 1e-9)
+    assert np.median(exact - floor) < CLEARANCE_FIELD_STEP
 
 
 def test_gaussian_kernel():

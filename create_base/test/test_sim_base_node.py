@@ -132,12 +132,13 @@ def test_drives_at_commanded_speed_in_sim_time(make):
     assert h.odoms[0].pose.pose.position.x == pytest.approx(0.0, abs=1e-3)  # starts at 0
     assert o1.pose.pose.position.x == pytest.approx(
         last.pose.position.x - h.sim.arena.start_pose[0], abs=0.02)
-    # /clock ticks by exactly 1/100 s (tick_rate_hz) and messages carry that time.
+    # /clock ticks by exactly 1 / tick_rate_hz and messages carry that time.
+    period_ns = round(1e9 / h.sim.tick_rate_hz)
     clock_ns = np.array([c.clock.sec * 10**9 + c.clock.nanosec for c in h.clocks])
     steps = np.diff(clock_ns)
     assert np.all(steps > 0)
-    assert np.median(steps) == 10_000_000
-    assert np.all(steps % 10_000_000 == 0)
+    assert np.median(steps) == period_ns
+    assert np.all(steps % period_ns == 0)
     clock_set = set(clock_ns.tolist())
     pose_ns = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in h.poses[-20:]]
     assert sum(t in clock_set for t in pose_ns) >= 15       # best-effort /clock may drop some
@@ -161,7 +162,7 @@ def test_watchdog_stops_the_robot(make):
     assert h.spin_until(lambda: h.sim_time() > last_cmd + 1.0, 10.0)
     h.spin_until(lambda: False, 0.05)
     late = [p for p in h.poses if stamp_s(p.header.stamp) > last_cmd + 0.35]
-    assert len(late) > 50
+    assert len(late) > 0.5 * h.sim.tick_rate_hz      # 0.65 s of ticks
     yaws = [2.0 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in late]
     assert max(yaws) - min(yaws) < 1e-9
     # Before the timeout it was still turning.
@@ -265,9 +266,12 @@ def test_clock_waits_for_the_strain_stream_then_runs_free(make) -> None:
     # Without any strain the clock may only reach max_lead_s.
     h.spin_until(lambda: False, wall_timeout=0.5)
     assert 0.0 < h.sim_time() <= 0.05 + 1e-9
-    # Strain up to 0.3 s releases the clock up to 0.35 s and no further.
+    # Strain up to 0.3 s releases the clock up to 0.35 s (its last tick at or before) and no
+    # further.
     publish_block_up_to(0.3)
-    assert h.spin_until(lambda: h.sim_time() >= 0.35 - 1e-9, wall_timeout=3.0)
+    period = 1.0 / h.sim.tick_rate_hz
+    last_tick = math.floor(0.35 / period + 1e-6) * period
+    assert h.spin_until(lambda: h.sim_time() >= last_tick - 1e-9, wall_timeout=3.0)
     h.spin_until(lambda: False, wall_timeout=0.4)
     assert h.sim_time() <= 0.35 + 1e-9
     # A silent stream for longer than pace_timeout_s: the clock runs free.

@@ -57,14 +57,14 @@ def test_a_tick_has_exactly_the_samples_after_the_previous_tick(arena, tick_rate
         assert expected_next - 1 == 20 * ticks
 
 
-def test_twenty_samples_per_tick_at_100_hz(arena):
+def test_forty_samples_per_tick_at_the_default_50_hz(arena):
     robot = RobotSim(arena, seed=0)
     firsts = []
     for _ in range(10):
         tick = robot.step(0.0, 0.0)
-        assert tick.sample_times.size == 20
+        assert tick.sample_times.size == 40
         firsts.append(tick.first_sample_index)
-    assert firsts == list(range(1, 201, 20))
+    assert firsts == list(range(1, 401, 40))
 
 
 def run_strain(arena, seed: int, ticks: int = 60, **kwargs):

@@ -43,7 +43,7 @@ class Tick:
 
 
 class RobotSim:
-    """Base + whiskers in an arena, advanced tick by tick (`tick_rate_hz`, sim_base's 100 Hz).
+    """Base + whiskers in an arena, advanced tick by tick (`tick_rate_hz`, sim_base's 50 Hz).
 
     Randomness comes from one seed split into independent streams for the odometry noise and
     the strain model, as the two live nodes have their own generators.
@@ -53,7 +53,7 @@ class RobotSim:
                  strain_params: StrainSimParams | None = None,
                  whisker: TaperedWhisker | None = None, model: CreateModel | None = None,
                  start_pose: np.ndarray | None = None, odom_trans_noise: float = 0.02,
-                 odom_rot_noise: float = 0.02, tick_rate_hz: float = 100.0,
+                 odom_rot_noise: float = 0.02, tick_rate_hz: float = 50.0,
                  seed: int = 0) -> None:
         if not (math.isfinite(tick_rate_hz) and tick_rate_hz > 0.0):
             raise ValueError(f'tick_rate_hz must be finite and > 0, got {tick_rate_hz}')

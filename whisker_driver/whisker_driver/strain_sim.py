@@ -469,8 +469,14 @@ class WhiskerArraySim:
         # every sample's reach circle.
         centre = bases.mean(axis=0)                                 # (W, 2)
         spread = np.max(np.hypot(*np.moveaxis(bases - centre, -1, 0)), axis=0)
-        dist, _ = arena.nearest_boundary(centre)
-        near_w = (dist <= geometry.length + p.reach_margin + spread) | arena.is_solid(centre)
+        reach = geometry.length + p.reach_margin + spread
+        # Whiskers whose cheap clearance bound already clears their reach cannot touch; the
+        # exact test runs only on the others (same answer, far less work away from walls).
+        maybe = arena.clearance_floor(centre) <= reach
+        near_w = np.zeros(count, dtype=bool)
+        if np.any(maybe):
+            dist, _ = arena.nearest_boundary(centre[maybe])
+            near_w[maybe] = (dist <= reach[maybe]) | arena.is_solid(centre[maybe])
         near = np.broadcast_to(near_w, (s_count, count))
         si, wi = np.nonzero(near)
         if si.size == 0:

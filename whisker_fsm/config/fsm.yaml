@@ -33,3 +33,8 @@ fsm:
     cmd_rate_hz: 20.0         # [Hz] /cmd_vel repeat rate while moving (read-only)
     base_frame: base_link     # frame_id of transitions and observations
     odom_frame: odom          # frame expected in /odom (a mismatch is logged)
+
+    # Input checks (whisker_fsm.input_checks): an /odom position this far from both the
+    # previous message and the last accepted one is refused (odom_jump on /diagnostics) and the
+    # FSM keeps its last good odometry. The robot moves ~0.001 m between 50 Hz messages.
+    max_odom_jump_m: 0.5      # [m]

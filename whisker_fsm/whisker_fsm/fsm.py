@@ -62,6 +62,7 @@ __all__ = [
     'FsmState',
     'Observation',
     'Transition',
+    'WATCHDOG_REASON',
     'WhiskerGeometry',
     'mixture_mean_var',
     'sample_turn_angles',
@@ -95,6 +96,8 @@ _SAFETY_REARM = 0.8       # in TURN, safety re-arms once a strain falls below th
 # times land a few ulps either side of it, and one sample too late each step adds up to a drift
 # of ~0.5 ms per step. Far below a sample period (0.5 ms at 2 kHz), above float-second ulps.
 _TIME_EPS = 1e-6
+# Start of the reason of a STOPPED transition made by the strain watchdog (nodes count these).
+WATCHDOG_REASON = 'latest valid strain is'
 
 
 @dataclass(frozen=True)
@@ -652,7 +655,7 @@ class ExplorationFsm:
         if self._last_valid_t is None or t - self._last_valid_t > self._params.strain_timeout_s:
             age = math.inf if self._last_valid_t is None else t - self._last_valid_t
             self._stop(events, max(t, self._step_start_t),
-                       f'latest valid strain is {age:.3f} s old > '
+                       f'{WATCHDOG_REASON} {age:.3f} s old > '
                        f'{self._params.strain_timeout_s} s')
 
     def _stop(self, events: list[Event], t: float, reason: str) -> None:

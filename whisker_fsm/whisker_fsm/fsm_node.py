@@ -1,6 +1,14 @@
 """ROS 2 adapter of the exploration FSM (whisker_fsm.fsm): strain, odometry and bumps in,
 velocity commands, transitions and tactile observations out.
 
+Bad input never reaches the FSM core (whisker_fsm.input_checks): strain blocks of the wrong size
+or sample rate, duplicate or out-of-order blocks (by first_sample_index or stamp), and odometry
+that is not finite or jumps more than `max_odom_jump_m` are refused; NaN or infinite strain values
+become missing samples. Each is counted per reason and logged naming the field (at most one line
+per reason every 5 s). /diagnostics (diagnostic_msgs/DiagnosticArray, 1 Hz on the steady clock,
+one status named after the node, 'fsm') carries the counts: OK, WARN when anything was refused in
+the last period, ERROR while the robot is STOPPED for want of valid strain.
+
 Executor: rclpy.experimental.EventsExecutor (about 2.5x cheaper than the default executor at the
 100+ strain blocks per second this node receives). Its timers follow the node's ROS clock, so
 they run on sim time with use_sim_time (checked with a /clock publisher at real-time factors 1
@@ -13,8 +21,10 @@ import array
 from dataclasses import fields, replace
 import math
 import signal
+import time
 
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -26,6 +36,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -40,10 +51,10 @@ from whisker_msgs.msg import (
     WhiskerStrain,
 )
 
-from create_base.geometry import quaternion_to_yaw, yaw_to_quaternion
-from create_base.message_checks import strain_block_problem
+from create_base.geometry import yaw_to_quaternion
 from create_base.node_main import make_events_executor
 from whisker_fsm.fsm import (
+    WATCHDOG_REASON,
     Command,
     Event,
     ExplorationFsm,
@@ -53,6 +64,7 @@ from whisker_fsm.fsm import (
     Transition,
     WhiskerGeometry,
 )
+from whisker_fsm.input_checks import InputGate, Rejection, StrainBlock
 
 SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
@@ -81,6 +93,8 @@ _FSM_PARAMETERS: dict[str, tuple[str, tuple | None]] = {
 }
 _FIELD_NAMES = tuple(f.name for f in fields(FsmParams))
 _ARRAY_FIELDS = ('turn_weights', 'turn_means', 'turn_variances')
+DIAGNOSTICS_PERIOD_S = 1.0      # [s] /diagnostics period, steady clock
+MAX_ODOM_JUMP_M = 0.5           # [m] default of max_odom_jump_m
 
 
 def _seconds(stamp: TimeMsg) -> float:
@@ -137,6 +151,11 @@ class FsmNode(Node):
         self.declare_parameter('odom_frame', 'odom', ParameterDescriptor(
             description='odometry frame expected in /odom (a mismatch is logged)',
             type=ParameterType.PARAMETER_STRING))
+        self.declare_parameter('max_odom_jump_m', MAX_ODOM_JUMP_M, ParameterDescriptor(
+            description='[m] /odom positions further than this from the previous message and '
+                        'from the last accepted one are refused (odom_jump)',
+            type=ParameterType.PARAMETER_DOUBLE,
+            floating_point_range=[FloatingPointRange(from_value=0.01, to_value=100.0)]))
 
         try:
             self._params = self._params_from(self._parameter_values())
@@ -149,16 +168,15 @@ class FsmNode(Node):
         self._fsm: ExplorationFsm | None = None
         self._info: WhiskerArrayInfo | None = None
         self._rng = np.random.default_rng(self.get_parameter('seed').value)
-        self.bad_strain_messages = 0
-        self.strain_gaps = 0
-        self.missing_samples = 0
-        self.repeated_blocks = 0
-        self.strain_blocks = 0
+        self._gate = InputGate(self.get_parameter('max_odom_jump_m').value)
+        self.watchdog_stops = 0
+        self._watchdog_stopped = False      # STOPPED by the strain watchdog, not resumed since
+        self._last_valid_strain_at: float | None = None    # [s] node clock of the last block
+        self._rejected_at_last_report = 0   # gate.rejected at the previous /diagnostics
         # Strain latency (node clock - last sample of a block) over the current report window.
         self._latency_sum = 0.0
         self._latency_max = 0.0
         self._latency_count = 0
-        self._next_index: int | None = None
         self._warned_odom_frame = False
         self._stopped_command_sent = True
 
@@ -172,6 +190,9 @@ class FsmNode(Node):
         self.create_timer(1.0 / self.get_parameter('tick_rate_hz').value, self._on_tick)
         self.create_timer(1.0 / self.get_parameter('cmd_rate_hz').value, self._on_cmd_timer)
         self.create_timer(10.0, self._report)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info('waiting for /whisker/info, /odom and /whisker/strain (STOPPED)')
 
     # ------------------------------------------------------------------ parameters
@@ -191,6 +212,14 @@ class FsmNode(Node):
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         values = self._parameter_values()
         for param in parameters:
+            if param.name == 'max_odom_jump_m':
+                if param.type_ != Parameter.Type.DOUBLE:
+                    return SetParametersResult(
+                        successful=False, reason='max_odom_jump_m: must be a double')
+                if not (math.isfinite(param.value) and 0.01 <= param.value <= 100.0):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'max_odom_jump_m: {param.value} m is not in 0.01 .. 100 m')
             if param.name not in _FIELD_NAMES:
                 continue
             value = param.value
@@ -213,6 +242,10 @@ class FsmNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        for param in parameters:
+            if param.name == 'max_odom_jump_m':
+                self._gate.max_odom_jump_m = float(param.value)
+                self.get_logger().info(f'max_odom_jump_m = {param.value:g} m')
         if not any(p.name in _FIELD_NAMES for p in parameters):
             return
         self._params = self._params_from(self._parameter_values())
@@ -249,6 +282,10 @@ class FsmNode(Node):
                     f'/whisker/info contact radius {msg.contact_radius:.3f} m: effective as '
                     f'{self._fsm.params.contact_radius:.3f} m from the next step')
             return
+        rejection = self._gate.check_info(msg)
+        if rejection is not None:
+            self._log_rejection('/whisker/info', rejection, level='error')
+            return
         try:
             geometry = WhiskerGeometry.from_any(arrays)
             fsm = ExplorationFsm(self._params, geometry, self._rng)
@@ -266,39 +303,66 @@ class FsmNode(Node):
             fsm.set_params(self._effective_params())
         except ValueError as exc:
             self.get_logger().warning(f'/whisker/info contact radius ignored: {exc}')
-        self._next_index = None
+        self._gate.reset_strain(n)
+        self._watchdog_stopped = False
         self.get_logger().info(
             f'whisker geometry: {n} whiskers, contact radius {fsm.params.contact_radius:.3f} m')
 
-    def _strain_problem(self, msg: WhiskerStrain) -> str | None:
-        return strain_block_problem(msg, self._fsm.num_whiskers)
+    @property
+    def bad_strain_messages(self) -> int:
+        """Blocks refused as unreadable (wrong sizes or sample rate)."""
+        return self._gate.counts['strain_shape'] + self._gate.counts['strain_sample_rate']
+
+    @property
+    def repeated_blocks(self) -> int:
+        """Blocks refused as duplicate or out of order."""
+        return self._gate.counts['strain_duplicate'] + self._gate.counts['strain_out_of_order']
+
+    @property
+    def strain_blocks(self) -> int:
+        return self._gate.strain_blocks
+
+    @property
+    def strain_gaps(self) -> int:
+        return self._gate.strain_gaps
+
+    @property
+    def missing_samples(self) -> int:
+        return self._gate.missing_samples
+
+    @property
+    def rejection_counts(self) -> dict[str, int]:
+        """Refused inputs by reason (strain_non_finite in samples), plus strain restarts."""
+        return dict(self._gate.counts, strain_restart=self._gate.strain_restarts)
+
+    def _log_rejection(self, topic: str, rejection: Rejection, level: str = 'warning') -> None:
+        """One line per reason per LOG_PERIOD_S (a flood of one kind hides no other)."""
+        if not self._gate.should_log(rejection.reason, time.monotonic()):
+            return
+        log = self.get_logger().error if level == 'error' else self.get_logger().warning
+        log(f'{rejection.describe(topic)} ({self._gate.counts[rejection.reason]} '
+            f'{rejection.reason} so far; at most one line per reason every 5 s)')
 
     def _on_strain(self, msg: WhiskerStrain) -> None:
         if self._fsm is None:
             self.get_logger().info('strain before /whisker/info: ignored',
                                    throttle_duration_sec=5.0)
             return
-        problem = self._strain_problem(msg)
-        if problem is not None:
-            self.bad_strain_messages += 1
-            self.get_logger().warning(
-                f'bad /whisker/strain message rejected ({self.bad_strain_messages} so far): '
-                f'{problem}', throttle_duration_sec=2.0)
+        try:
+            block = self._gate.check_strain(msg)
+        except (TypeError, ValueError, OverflowError) as exc:
+            # A message no check foresaw: one line, never a dead node.
+            self.get_logger().error(f'/whisker/strain unreadable: {type(exc).__name__}: {exc}',
+                                    throttle_duration_sec=5.0)
             return
-        s, w = msg.num_samples, msg.num_whiskers
-        if not self._accept_index(msg.first_sample_index, s):
+        if isinstance(block, Rejection):
+            self._log_rejection('/whisker/strain', block)
             return
-        self.strain_blocks += 1
-        horizontal = np.asarray(msg.horizontal, dtype=float).reshape(s, w)
-        vertical = np.asarray(msg.vertical, dtype=float).reshape(s, w)
-        if len(msg.flags):
-            # INTERPOLATED is "not a measurement": it must not count as "no contact" either.
-            valid = np.asarray(msg.flags, dtype=np.uint8) == WhiskerStrain.FLAG_OK
-        else:
-            valid = np.ones(s, dtype=bool)
-        t_first = _seconds(msg.header.stamp)
+        self._note_block(block)
         now = self._now()
-        latency = now - (t_first + (s - 1) / msg.sample_rate_hz)
+        s = block.horizontal.shape[0]
+        t_first = block.t_first
+        latency = now - (t_first + (s - 1) * block.sample_period)
         self._latency_sum += latency
         self._latency_max = max(self._latency_max, latency)
         self._latency_count += 1
@@ -306,31 +370,25 @@ class FsmNode(Node):
             self.get_logger().warning(
                 f'strain stamp {t_first:.3f} s is {t_first - now:+.3f} s from the node clock '
                 '(use_sim_time mismatch?)', throttle_duration_sec=5.0)
-        events = self._fsm.on_strain(t_first, 1.0 / msg.sample_rate_hz, horizontal, vertical,
-                                     valid)
+        if (block.valid[:, None] & np.isfinite(block.horizontal)
+                & np.isfinite(block.vertical)).any():
+            self._last_valid_strain_at = now
+        events = self._fsm.on_strain(t_first, block.sample_period, block.horizontal,
+                                     block.vertical, block.valid)
         events += self._fsm.tick(now)
         self._handle(events)
 
-    def _accept_index(self, index: int, samples: int) -> bool:
-        """Count lost blocks; drop repeated or late ones (a big jump back is a restart)."""
-        expected = self._next_index
-        if expected is not None and index != expected:
-            if index > expected:
-                self.strain_gaps += 1
-                self.missing_samples += index - expected
-                self.get_logger().warning(
-                    f'strain gap: {index - expected} samples lost ({self.strain_gaps} gaps)',
-                    throttle_duration_sec=2.0)
-            elif expected - index <= 50 * samples:
-                self.repeated_blocks += 1
-                self.get_logger().warning(
-                    f'repeated or late strain block {index} (expected {expected}) dropped',
-                    throttle_duration_sec=2.0)
-                return False
-            else:
-                self.get_logger().info(f'strain stream restarted at sample {index}')
-        self._next_index = index + samples
-        return True
+    def _note_block(self, block: StrainBlock) -> None:
+        """Log what an accepted block says about the stream: lost samples, restart, NaN/inf."""
+        if block.lost_samples:
+            self.get_logger().warning(
+                f'strain gap: {block.lost_samples} samples lost ({self.strain_gaps} gaps)',
+                throttle_duration_sec=2.0)
+        if block.restart is not None:
+            self.get_logger().info(f'strain stream restarted: {block.restart} '
+                                   f'({self._gate.strain_restarts} restarts)')
+        if block.non_finite is not None:
+            self._log_rejection('/whisker/strain', block.non_finite)
 
     def _on_odom(self, msg: Odometry) -> None:
         if self._fsm is None:
@@ -340,11 +398,12 @@ class FsmNode(Node):
             self._warned_odom_frame = True
             self.get_logger().warning(
                 f'/odom is in frame "{msg.header.frame_id}", expected "{frame}"')
-        p = msg.pose.pose.position
-        q = msg.pose.pose.orientation
+        odom = self._gate.check_odom(msg)
+        if isinstance(odom, Rejection):
+            self._log_rejection('/odom', odom)
+            return
         try:
-            self._fsm.on_odom(_seconds(msg.header.stamp), p.x, p.y,
-                              quaternion_to_yaw(q.x, q.y, q.z, q.w))
+            self._fsm.on_odom(*odom)
         except ValueError as exc:
             self.get_logger().warning(f'/odom rejected: {exc}', throttle_duration_sec=2.0)
 
@@ -368,12 +427,67 @@ class FsmNode(Node):
         self.get_logger().info(
             f'strain: {self.strain_blocks} blocks, {self.strain_gaps} gaps '
             f'({self.missing_samples} samples), {self.repeated_blocks} repeated, '
-            f'{self.bad_strain_messages} bad; latency mean {mean * 1e3:.1f} ms, '
+            f'{self.bad_strain_messages} bad, {self._gate.counts["strain_non_finite"]} NaN/inf '
+            f'samples; {self._gate.counts["odom_jump"] + self._gate.counts["odom_non_finite"]} '
+            f'odometry refused; latency mean {mean * 1e3:.1f} ms, '
             f'max {self._latency_max * 1e3:.1f} ms (timeout '
             f'{self._params.strain_timeout_s * 1e3:.0f} ms)')
         self._latency_sum = 0.0
         self._latency_max = 0.0
         self._latency_count = 0
+
+    def diagnostics_values(self) -> dict[str, str]:
+        """The key/values of the node's diagnostics status (also for tests)."""
+        state = self._fsm.state.name if self._fsm is not None else 'NO_GEOMETRY'
+        age = ('never' if self._last_valid_strain_at is None
+               else f'{self._now() - self._last_valid_strain_at:.3f}')
+        values = {
+            'state': state,
+            'strain_blocks': str(self.strain_blocks),
+            'strain_gaps': str(self.strain_gaps),
+            'missing_samples': str(self.missing_samples),
+            'strain_restart': str(self._gate.strain_restarts),
+            'rejected_total': str(self._gate.rejected),
+        }
+        values.update({f'rejected_{k}': str(v) for k, v in self._gate.counts.items()})
+        values.update({
+            'watchdog_stops': str(self.watchdog_stops),
+            'last_strain_age_s': age,
+            'max_odom_jump_m': f'{self._gate.max_odom_jump_m:g}',
+        })
+        return values
+
+    def _diagnostics_level(self) -> tuple[int, str]:
+        """ERROR while stopped for want of strain, WARN after a rejection this period."""
+        rejected = self._gate.rejected - self._rejected_at_last_report
+        self._rejected_at_last_report = self._gate.rejected
+        if self._fsm is None:
+            return DiagnosticStatus.WARN, 'waiting for /whisker/info'
+        stopped = self._fsm.state == FsmState.STOPPED
+        if stopped and (self._watchdog_stopped or self._last_valid_strain_at is None):
+            return DiagnosticStatus.ERROR, 'no valid strain: robot stopped'
+        message = self._fsm.state.name
+        if rejected:
+            return (DiagnosticStatus.WARN,
+                    f'{message}, {rejected} inputs rejected in the last period')
+        return DiagnosticStatus.OK, message
+
+    def _publish_diagnostics(self) -> None:
+        if not self.context.ok():
+            return
+        try:
+            level, message = self._diagnostics_level()
+            status = DiagnosticStatus(level=level, name=self.get_name(), message=message,
+                                      hardware_id='')
+            status.values = [KeyValue(key=k, value=v)
+                             for k, v in self.diagnostics_values().items()]
+            msg = DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.status = [status]
+            self._diagnostics_pub.publish(msg)
+        except Exception as exc:  # noqa: BLE001 - diagnostics must not stop the FSM
+            self.get_logger().error(f'diagnostics failed: {type(exc).__name__}: {exc}',
+                                    throttle_duration_sec=5.0)
 
     def _on_cmd_timer(self) -> None:
         if self._fsm is not None and self._fsm.state != FsmState.STOPPED:
@@ -404,6 +518,11 @@ class FsmNode(Node):
             self.get_logger().warning(f'could not publish the stop command: {exc}')
 
     def _publish_transition(self, event: Transition) -> None:
+        if event.state == FsmState.STOPPED and event.reason.startswith(WATCHDOG_REASON):
+            self.watchdog_stops += 1
+            self._watchdog_stopped = True
+        elif event.state != FsmState.STOPPED:
+            self._watchdog_stopped = False
         msg = FsmTransition()
         msg.header.stamp = _stamp(event.t)
         msg.header.frame_id = self.get_parameter('base_frame').value

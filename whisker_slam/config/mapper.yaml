@@ -13,9 +13,13 @@ mapper:
     rot_noise_floor: 0.005      # [rad] smallest rotation sd of any step (heading noise of runs)
     segments: 5                 # shaft points of the eq. 2 whisker likelihood (paper: 5)
     likelihood_floor: 0.001     # lower bound of one whisker's likelihood (robustness)
-    resampling: multinomial     # multinomial (the paper) or low_variance (systematic)
-    resample_threshold: 1.0     # resample when N_eff < this x N; 1.0 = every step (the paper),
-                                # 0.5 as gmapping, 0 = never
+    likelihood_free_as_unknown: true  # eq. 2 scores shaft points in cells mapped free as
+                                # unknown: only mapped obstacles count against a particle.
+                                # false = the paper, which rewards re-sweeping cleared cells
+                                # and drags the estimate back along its path (docs/results.md)
+    resampling: low_variance    # low_variance (systematic) or multinomial (the paper)
+    resample_threshold: 0.5     # resample when N_eff < this x N; 0.5 as gmapping, 1.0 = every
+                                # step (the paper), 0 = never
     # --- mapping (II-E to II-G) ---
     mapping_method: blob        # 'blob' (II-E, eq. 3), 'geometric' (II-F: an eq. 4 edge per
                                 # HIT_1 -> HIT_2 pair at the two-contact angle) or 'template'
@@ -32,7 +36,8 @@ mapper:
     blob_body_sigma: 0.0825     # [m] sd of the robot body blob (body radius 0.165 m / 2)
     blob_body_occupancy: 0.35   # its centre occupancy, in (0, 0.5]; 0.5 switches it off
     blob_log_odds_limit: 5.0    # clamp of every cell's log-odds (p within 0.0067..0.9933)
-    edge_sigma_r: 0.25          # [m] radial sd of the eq. 4 edge (paper: 0.25); 0.01..2
+    edge_sigma_r: 0.06          # [m] radial sd of the eq. 4 edge; 0.01..2. The paper's 0.25
+                                # runs edges past short walls' ends
     edge_sigma_theta: 0.2617993877991494  # [rad] angular sd about the edge (paper: pi/12)
     edge_occupancy: 0.8         # edge centre occupancy, in (0.5, 1); as the contact blob, so
                                 # an edge says about its two contacts what a blob would
@@ -64,3 +69,17 @@ mapper:
     grid_origin_y: -1.25        # [m] map frame y of the grid's lower-left corner
     # --- logging ---
     log_every_n: 10             # one status line (ESS, errors) every N updates; 0 = never
+    # --- bad input (rejected before the filter, counted on /diagnostics) ---
+    max_step_translation_m: 0.5 # [m] largest |delta_trans| of one observation; larger ones are
+                                # odometry jumps (as is |delta_rot| > pi); 0.001..100
+    # --- checkpoints (docs/checkpoint.md) ---
+    checkpoint_file: ''         # .npz the filter is saved to periodically and at shutdown,
+                                # atomically; '' = no checkpoints. Live: the next save goes there
+    checkpoint_period_s: 10.0   # [s] node-clock time between saves (skipped when nothing
+                                # changed); 0 = only at shutdown; 0..3600
+    resume: false               # start from checkpoint_file if it exists; a corrupt or
+                                # mismatched (num_particles, grid) file is renamed <file>.bad
+                                # and the mapper starts afresh; read-only
+    gap_noise_scale: 2.0        # factor on the motion-noise sd of the first observation after
+                                # a resume, whose odom_pose bridges the observations missed
+                                # while the mapper was down; 1..100

@@ -121,7 +121,8 @@ def set_one(mapper, name, value):
 
 @pytest.mark.parametrize('context', [45], indirect=True)
 def test_method_switch_at_run_time_keeps_the_map_and_takes_effect(context, template_file):
-    graph = Graph(context, make_mapper(context))
+    # The paper's edge length, so that one edge clearly outgrows a blob.
+    graph = Graph(context, make_mapper(context, edge_sigma_r=0.25))
     mapper = graph.mapper
     try:
         assert mapper.particle_filter.mapping_method.name == 'blob'

@@ -40,21 +40,33 @@ from whisker_slam.offline import LOST_TRACK_M, OfflineConfig, OfflineResult
 
 #: The variants compared: mapper and FSM parameter overrides (names as in the nodes' tables).
 _PAPER = {'blob_contact_shaft_occupancy': 0.5, 'template_at_abort': False,
+          'likelihood_free_as_unknown': False, 'edge_sigma_r': 0.25,
           'resampling': 'multinomial', 'resample_threshold': 1.0}
+#: The live mapper's defaults (mapper_params.PARAMETERS), written out so that the report does
+#: not change when a default does.
+_IMPROVED = {'blob_contact_shaft_occupancy': 0.4, 'template_at_abort': True,
+             'likelihood_free_as_unknown': True, 'edge_sigma_r': 0.06,
+             'resampling': 'low_variance', 'resample_threshold': 0.5}
 #: The variants compared: mapper and FSM parameter overrides (names as in the nodes' tables).
 #: `paper` and `improved` are the default comparison; the others add one change to `paper`
 #: each, for the ablation (`--variants paper shaft_blob ...`).
 VARIANTS: dict[str, dict[str, dict]] = {
     'paper': {'mapper': dict(_PAPER)},
-    # The live defaults (free-shaft blob before a contact, templates at ABORT too) with short
-    # edges; the resampling switches are left off: in the ablation they did not help.
-    'improved': {'mapper': {'edge_sigma_r': 0.06}},
+    # Every switch that helped in docs/ablation.md: the live defaults (free-shaft blob before
+    # a contact, templates at ABORT too), free cells as unknown in eq. 2, short edges, adaptive
+    # low-variance resampling and 300 particles.
+    'improved': {'mapper': dict(_IMPROVED), 'num_particles': 300},
+    'free_as_unknown': {'mapper': {**_PAPER, 'likelihood_free_as_unknown': True}},
     'shaft_blob': {'mapper': {**_PAPER, 'blob_contact_shaft_occupancy': 0.4}},
     'template_at_abort': {'mapper': {**_PAPER, 'template_at_abort': True}},
     'short_edges': {'mapper': {**_PAPER, 'edge_sigma_r': 0.06}},
     'low_variance': {'mapper': {**_PAPER, 'resampling': 'low_variance'}},
     'ess_half': {'mapper': {**_PAPER, 'resample_threshold': 0.5}},
+    'ess_half_low_variance': {'mapper': {**_PAPER, 'resample_threshold': 0.5,
+                                         'resampling': 'low_variance'}},
     'particles_300': {'mapper': dict(_PAPER), 'num_particles': 300},
+    # `improved` with 100 particles, the paper's count.
+    'improved_100': {'mapper': dict(_IMPROVED)},
 }
 DEFAULT_VARIANTS = ('paper', 'improved')
 
@@ -141,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--duration', type=float, default=360.0,
                         help='[s] simulated time per experiment-1 trial (paper: 6 minutes)')
     parser.add_argument('--steps', type=int, default=200, help='experiment 2 steps (paper: 200)')
-    parser.add_argument('--exp2-seeds', type=int, default=3,
+    parser.add_argument('--exp2-seeds', type=int, default=6,
                         help='experiment 2 trials per noise level (the paper ran one)')
     parser.add_argument('--variants', nargs='+', default=list(DEFAULT_VARIANTS),
                         choices=list(VARIANTS))

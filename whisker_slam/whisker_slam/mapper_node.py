@@ -19,6 +19,20 @@ line counts the pairs mapped as geometric edges, template edges and first-contac
 The strain windows' sample rate is the array's: taken from /whisker/info (WhiskerArrayInfo,
 transient_local) once it arrives, from `strain_sample_rate` until then (and in replays without
 it).
+
+Bad input never reaches the filter (whisker_slam.observation_checks): observations with the wrong
+whisker count, NaN or infinity where the message allows none, a duplicate or older step or
+stamp, or an odometry jump are rejected with a log line naming the field (at most one per reason
+every few seconds) and counted per reason. /diagnostics (diagnostic_msgs/DiagnosticArray, 1 Hz,
+one status 'mapper') carries the counts, the checkpoint's age and the template state.
+
+Checkpoints (whisker_slam.checkpoint, docs/checkpoint.md): with `checkpoint_file` set the whole
+filter is saved every `checkpoint_period_s` (when it changed) and at shutdown, atomically; with
+`resume` the mapper starts from that file, skips observations whose step the checkpoint already
+holds, and bridges the observations it missed while down with the absolute odometry
+(TactileObservation.odom_pose) of the first one after the resume, at `gap_noise_scale` times the
+motion noise. A corrupt or mismatched checkpoint is one error line, renamed `<file>.bad`, and a
+fresh start.
 """
 
 from __future__ import annotations
@@ -26,11 +40,15 @@ from __future__ import annotations
 import array
 from collections import deque
 import math
+from pathlib import Path
+import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -44,7 +62,26 @@ from create_base.node_parameters import (
     declare_parameters,
     default_values,
 )
+from whisker_slam.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    quarantine,
+    restore_filter,
+    save_checkpoint,
+    update_after_gap,
+)
 from whisker_slam.evaluation import blank_map_error, map_error, pose_error, random_map_error
+from whisker_slam.mapper_core import (  # noqa: F401 (observation_from_msg, stamp_seconds: API)
+    build_filter,
+    count_pair,
+    gate_observation,
+    mapping_method_for,
+    observation_from_msg,
+    sample_rate_from_info,
+    stamp_seconds,
+    templates_at_start,
+    wants_templates,
+)
 from whisker_slam.mapper_params import (
     EDGE_COUNT_NAMES,
     PARAMETERS,
@@ -52,51 +89,19 @@ from whisker_slam.mapper_params import (
     filter_params_from,
     grid_spec_from,
     load_template_file,
-    make_mapping_method,
 )
 from whisker_slam.mapping import (
     MappingMethod,
 )
-from whisker_slam.observation import Observation
+from whisker_slam.observation_checks import ObservationGate, Rejection, odom_pose_of
 from whisker_slam.occupancy import map_metadata, probabilities_to_grid
 from whisker_slam.particle_filter import ParticleFilter
 from whisker_templates.templates import TemplateSet, resolve_template_file
 
 # How many ground-truth poses are kept to match observation stamps (the sim publishes ~50 Hz).
 _GROUND_TRUTH_BUFFER = 500
-
-
-def stamp_seconds(stamp) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def observation_from_msg(msg: TactileObservation) -> Observation:
-    """Convert (not yet validate) a TactileObservation; ValueError on a malformed window."""
-    samples = int(msg.strain_window_samples)
-    window = np.asarray(msg.strain_window, dtype=float)
-    if samples == 0:
-        if window.size:
-            raise ValueError(f'strain_window has {window.size} values but 0 samples')
-        window = window.reshape(0, 0)
-    else:
-        if window.size % samples:
-            raise ValueError(
-                f'strain_window of {window.size} values does not split into {samples} samples')
-        window = window.reshape(samples, -1)
-    return Observation(
-        delta_trans=msg.delta_trans, delta_rot=msg.delta_rot,
-        sensing=np.asarray(msg.sensing, dtype=bool), contact=np.asarray(msg.contact, dtype=bool),
-        radial_distance=np.asarray(msg.radial_distance, dtype=float),
-        base_x=np.asarray(msg.whisker_base_x, dtype=float),
-        base_y=np.asarray(msg.whisker_base_y, dtype=float),
-        yaw=np.asarray(msg.whisker_yaw, dtype=float),
-        length=np.asarray(msg.whisker_length, dtype=float),
-        step=int(msg.step), state=int(msg.state), stamp=stamp_seconds(msg.header.stamp),
-        has_first_contact=bool(msg.has_first_contact),
-        first_contact_point=np.array([msg.first_contact_point.x, msg.first_contact_point.y]),
-        angle_source=int(msg.angle_source), surface_angle=float(msg.surface_angle),
-        surface_point=np.array([msg.surface_point.x, msg.surface_point.y]),
-        strain_window=window)
+DIAGNOSTICS_PERIOD_S = 1.0      # [s] steady clock
+REJECT_LOG_PERIOD_S = 5.0       # [s] at most one rejection line per reason this often
 
 
 def _pose_msg(x: float, y: float, yaw: float) -> Pose:
@@ -113,8 +118,19 @@ class MapperNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('mapper', **kwargs)
         self.updates = 0
-        self.dropped_observations = 0
         self._filter: ParticleFilter | None = None
+        # Input checks and checkpoint state (see the checkpoints section below).
+        self._gate = ObservationGate()
+        self._reject_logged: dict[str, float] = {}
+        self._resumed_from: str | None = None
+        self._bridge_pending = False
+        self._dirty = True                      # the filter differs from checkpoint_file
+        self._checkpoint_timer = None
+        self.checkpoint_saves = 0
+        self.checkpoint_error: str | None = None
+        self._checkpoint_saved_at: float | None = None     # time.monotonic()
+        self._checkpoint_save_s = math.nan
+        self._shutdown_saved = False
         self._values = default_values(PARAMETERS)
         self._ground_truth: np.ndarray | None = None
         self._baselines = (math.nan, math.nan)
@@ -143,12 +159,15 @@ class MapperNode(Node):
             seed = int(np.random.SeedSequence().entropy % (2 ** 31))
             self.get_logger().info(f'seed -1: drew seed {seed}')
         self._grid = grid_spec_from(values)
-        if values['mapping_method'] == 'template' or values['template_file']:
+        if wants_templates(values):
             self._load_templates_at_start(values)
-        self._filter = ParticleFilter(filter_params_from(values), self._grid,
-                                      self._build_mapping_method(values, self._templates),
-                                      np.random.default_rng(seed),
-                                      initial_pose=values['initial_pose'])
+        self._filter = build_filter(values, seed, self._templates, self._sample_rate(values))
+        self._gate.max_step_translation_m = values['max_step_translation_m']
+        if values['resume']:
+            self._resume(values['checkpoint_file'])
+        elif values['checkpoint_file'] and Path(values['checkpoint_file']).exists():
+            self.get_logger().info(f'resume is false: {values["checkpoint_file"]} will be '
+                                   'overwritten by this run')
         self._baseline_rng = np.random.default_rng(seed + 1)
         if values['ground_truth_arena']:
             try:
@@ -168,6 +187,10 @@ class MapperNode(Node):
         info_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(WhiskerArrayInfo, '/whisker/info', self._on_info, info_qos)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._set_checkpoint_timer(values['checkpoint_period_s'])
         self._publish_map(self.get_clock().now().to_msg())
         self.get_logger().info(
             f'mapper: {values["num_particles"]} particles, {self._method_text()} mapping, '
@@ -202,6 +225,11 @@ class MapperNode(Node):
             self._filter.params = filter_params
             self._filter.mapping_method = mapping_method
             self._commit_templates(templates, candidate)
+            self._gate.max_step_translation_m = candidate['max_step_translation_m']
+            if candidate['checkpoint_period_s'] != self._values['checkpoint_period_s']:
+                self._set_checkpoint_timer(candidate['checkpoint_period_s'])
+            if candidate['checkpoint_file'] != self._values['checkpoint_file']:
+                self._dirty = True          # the new file does not hold this state yet
         self._values = candidate
         return SetParametersResult(successful=True)
 
@@ -216,9 +244,7 @@ class MapperNode(Node):
     def _build_mapping_method(self, values: dict,
                               templates: TemplateSet | None) -> MappingMethod:
         """The method `values` ask for; 'template' without templates maps geometrically."""
-        if values['mapping_method'] == 'template' and templates is None:
-            values = dict(values, mapping_method='geometric')
-        return make_mapping_method(values, templates, self._sample_rate(values))
+        return mapping_method_for(values, templates, self._sample_rate(values))
 
     def _templates_for(self, candidate: dict, names: set[str]) -> TemplateSet | None:
         """The templates a parameter change leaves loaded; ValueError (the reason) if it needs
@@ -251,10 +277,9 @@ class MapperNode(Node):
         self.template_fallback = fallback
 
     def _load_templates_at_start(self, values: dict) -> None:
-        try:
-            self._templates = load_template_file(values['template_file'])
-        except ValueError as exc:
-            self.template_error = str(exc)
+        self._templates, error = templates_at_start(values)
+        if error is not None:
+            exc = self.template_error = error
             self.template_fallback = values['mapping_method'] == 'template'
             if self.template_fallback:
                 self.get_logger().error(
@@ -306,9 +331,14 @@ class MapperNode(Node):
             self.get_logger().warn(f'{what} is in frame {got!r}, expected {expected!r}')
 
     def _on_info(self, msg: WhiskerArrayInfo) -> None:
-        rate = float(msg.sample_rate_hz)
-        if not (math.isfinite(rate) and rate > 0.0):
-            self.get_logger().warn(f'/whisker/info sample_rate_hz {rate} ignored (not > 0)')
+        if len(msg.base_x) and len(msg.base_x) != self._gate.expected_whiskers:
+            self._gate.expected_whiskers = len(msg.base_x)
+            self.get_logger().info(f'{len(msg.base_x)} whiskers from /whisker/info: '
+                                   'observations with another count are rejected')
+        rate = sample_rate_from_info(msg)
+        if rate is None:
+            self.get_logger().warn(
+                f'/whisker/info sample_rate_hz {msg.sample_rate_hz} ignored (not > 0)')
             return
         if rate == self._info_sample_rate:
             return
@@ -323,10 +353,7 @@ class MapperNode(Node):
 
     def _count_pair(self, method: MappingMethod) -> None:
         """Count how an edge method mapped the observation just fused, and template errors."""
-        source = getattr(method, 'last_angle_source', None)
-        if source in EDGE_COUNT_NAMES:
-            self.edge_counts[EDGE_COUNT_NAMES[source]] += 1
-        error = getattr(method, 'last_estimator_error', None)
+        error = count_pair(method, self.edge_counts)
         if error:
             self.template_errors += 1
             self.get_logger().warn(
@@ -334,15 +361,26 @@ class MapperNode(Node):
                 f'angle used: {error}', throttle_duration_sec=5.0)
 
     def _on_observation(self, msg: TactileObservation) -> None:
-        try:
-            obs = observation_from_msg(msg).validate()
-            result = self._filter.update(obs)
-        except ValueError as exc:
-            self.dropped_observations += 1
-            self.get_logger().warn(
-                f'dropped observation of step {msg.step} ({self.dropped_observations} so far): '
-                f'{exc}')
+        obs, rejection = gate_observation(self._gate, msg)     # as map_bag does
+        if rejection is not None:
+            self._log_rejection(int(msg.step), rejection)
             return
+        try:
+            if self._bridge_pending:
+                self._bridge_pending = False
+                result = self._update_after_gap(msg, obs)
+            else:
+                result = self._filter.update(obs)
+        except ValueError as exc:       # a mapping method refusing it: still not a crash
+            self._log_rejection(int(msg.step), self._gate.reject('invalid', 'observation',
+                                                                 str(exc)))
+            return
+        resets = self._gate.clock_resets
+        self._gate.accept(msg)
+        if self._gate.clock_resets != resets:
+            self.get_logger().warn(f'step {msg.step} is stamped before the last mapped one: the '
+                                   'clock was restarted (a new simulation?); mapping on')
+        self._dirty = True
         self._count_pair(self._filter.mapping_method)
         self._warn_frame('observation', msg.header.frame_id, self._values['base_frame'])
         self.updates += 1
@@ -444,6 +482,187 @@ class MapperNode(Node):
     @property
     def particle_filter(self) -> ParticleFilter:
         return self._filter
+
+    @property
+    def dropped_observations(self) -> int:
+        """Observations rejected so far, every reason (rejection_counts has them by reason)."""
+        return self._gate.rejected
+
+    @property
+    def rejection_counts(self) -> dict[str, int]:
+        return dict(self._gate.counts)
+
+    def _log_rejection(self, step: int, rejection: Rejection) -> None:
+        """One warning per reason per REJECT_LOG_PERIOD_S (a flood of one kind hides no other)."""
+        now = time.monotonic()
+        if now - self._reject_logged.get(rejection.reason, -math.inf) < REJECT_LOG_PERIOD_S:
+            return
+        self._reject_logged[rejection.reason] = now
+        what = rejection.describe(f'observation of step {step}')
+        self.get_logger().warn(
+            f'{what} ({self._gate.counts[rejection.reason]} {rejection.reason} so far; one line '
+            f'per {REJECT_LOG_PERIOD_S:g} s per reason)')
+
+    # -- checkpoints and diagnostics -------------------------------------------------------------
+
+    def _resume(self, file: str) -> None:
+        """Start from `file` if it holds a usable checkpoint; otherwise say why, start afresh."""
+        log = self.get_logger()
+        if not file:
+            log.warn('resume is true but checkpoint_file is empty: starting afresh')
+            return
+        path = Path(file).expanduser()
+        try:
+            state, extra = load_checkpoint(path)
+            restore_filter(self._filter, state)
+        except FileNotFoundError:
+            log.info(f'no checkpoint at {path} yet: starting afresh')
+            return
+        except (CheckpointError, OSError) as exc:
+            try:
+                kept = f'the file is kept as {quarantine(path)}'
+            except OSError as move_error:
+                kept = f'and it could not be renamed: {move_error}'
+            log.error(f'cannot resume: {exc}; starting afresh, {kept}')
+            return
+        self.updates = int(extra['updates'])
+        for name, count in extra.get('edge_counts', {}).items():
+            if name in self.edge_counts:
+                self.edge_counts[name] = int(count)
+        self.template_errors = int(extra.get('template_errors', 0))
+        self._gate.last_step = extra['last_step']
+        self._gate.last_stamp = extra['last_stamp']
+        self._gate.last_odom_pose = extra['last_odom_pose']
+        self._bridge_pending = extra['last_step'] is not None
+        self._dirty = False
+        self._resumed_from = str(path)
+        step = 'none' if extra['last_step'] is None else extra['last_step']
+        log.info(f'resumed from {path}: {self.updates} updates, step {step}')
+        if state['mapping_method'] != self._filter.mapping_method.name:
+            log.info(f'the checkpoint mapped with {state["mapping_method"]!r}; new observations '
+                     f'use {self._method_text()!r}')
+
+    def _update_after_gap(self, msg: TactileObservation, obs):
+        """The first update after a resume (checkpoint.update_after_gap), said in the log."""
+        scale = self._values['gap_noise_scale']
+        last = self._gate.last_step
+        result, gap = update_after_gap(self._filter, obs, self._gate.last_odom_pose,
+                                       odom_pose_of(msg), scale)
+        if gap.kind == 'bridged':
+            self.get_logger().info(
+                f'step {msg.step} after the resume (last mapped: step {last}): bridging the gap '
+                f'with odometry: turn {gap.rot1:.3f} rad, drive {gap.trans:.3f} m, turn '
+                f'{gap.rot2:.3f} rad (motion noise x{scale:g})')
+        elif gap.kind == 'unmeasured':
+            self.get_logger().warn(
+                f'step {msg.step} after the resume: no odom_pose to bridge the gap since step '
+                f'{last}; the motion of missed observations is lost (motion noise x{scale:g} '
+                'for this step)')
+        return result
+
+    def _set_checkpoint_timer(self, period_s: float) -> None:
+        if self._checkpoint_timer is not None:
+            self.destroy_timer(self._checkpoint_timer)
+            self._checkpoint_timer = None
+        if period_s > 0.0:
+            self._checkpoint_timer = self.create_timer(period_s, self._on_checkpoint_timer)
+
+    def _on_checkpoint_timer(self) -> None:
+        if self._dirty and self._values['checkpoint_file']:
+            self.save_checkpoint()
+
+    def save_checkpoint(self) -> bool:
+        """Save the filter to checkpoint_file now; False (and an error line) if that fails."""
+        path = Path(self._values['checkpoint_file']).expanduser()
+        extra = {
+            'updates': self.updates, 'last_step': self._gate.last_step,
+            'last_stamp': self._gate.last_stamp,
+            'last_odom_pose': (None if self._gate.last_odom_pose is None
+                               else self._gate.last_odom_pose.tolist()),
+            'mapping_method': self._filter.mapping_method.name,
+            'edge_counts': self.edge_counts, 'template_errors': self.template_errors,
+        }
+        start = time.perf_counter()
+        try:
+            save_checkpoint(path, self._filter, extra)
+        except (OSError, ValueError) as exc:
+            self.checkpoint_error = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(f'checkpoint {path} not saved: {self.checkpoint_error}',
+                                    throttle_duration_sec=REJECT_LOG_PERIOD_S)
+            return False
+        self._checkpoint_save_s = time.perf_counter() - start
+        self._checkpoint_saved_at = time.monotonic()
+        self.checkpoint_error = None
+        self.checkpoint_saves += 1
+        self._dirty = False
+        self.get_logger().debug(f'checkpoint {path}: {self.updates} updates, step '
+                                f'{self._gate.last_step}, {1e3 * self._checkpoint_save_s:.1f} ms')
+        return True
+
+    def diagnostics_values(self) -> dict[str, str]:
+        """The key/values of the 'mapper' diagnostics status (also for tests)."""
+        age = ('never' if self._checkpoint_saved_at is None
+               else f'{time.monotonic() - self._checkpoint_saved_at:.1f}')
+        if self._templates is not None:
+            template_state = 'loaded'
+        elif self.template_error:
+            template_state = f'unavailable: {self.template_error}'
+        else:
+            template_state = 'not loaded'
+        values = {
+            'updates': str(self.updates),
+            'last_step': str(self._gate.last_step if self._gate.last_step is not None else ''),
+            'mapping_method': self._method_text(),
+            'template_state': template_state,
+            'template_fallback': str(self.template_fallback).lower(),
+            'template_errors': str(self.template_errors),
+            'rejected_total': str(self._gate.rejected),
+        }
+        values.update({f'rejected_{k}': str(v) for k, v in self._gate.counts.items()})
+        values.update({
+            'checkpoint_file': self._values['checkpoint_file'],
+            'checkpoint_age_s': age,
+            'checkpoint_saves': str(self.checkpoint_saves),
+            'checkpoint_save_ms': ('' if math.isnan(self._checkpoint_save_s)
+                                   else f'{1e3 * self._checkpoint_save_s:.1f}'),
+            'checkpoint_error': self.checkpoint_error or '',
+            'resumed_from': self._resumed_from or '',
+        })
+        return values
+
+    def _publish_diagnostics(self) -> None:
+        if not self.context.ok():
+            return
+        try:
+            values = self.diagnostics_values()
+            level, message = DiagnosticStatus.OK, f'{self.updates} updates'
+            if self.checkpoint_error:
+                level, message = DiagnosticStatus.WARN, 'checkpoint not saved'
+            elif self.template_fallback:
+                level, message = DiagnosticStatus.WARN, 'template method unavailable: geometric'
+            if self._gate.rejected:
+                message += f', {self._gate.rejected} observations rejected'
+            status = DiagnosticStatus(level=level, name='mapper', message=message,
+                                      hardware_id='')
+            status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+            msg = DiagnosticArray()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.status = [status]
+            self._diagnostics_pub.publish(msg)
+        except Exception as exc:  # noqa: BLE001 - diagnostics must not stop the mapper
+            self.get_logger().error(f'diagnostics failed: {type(exc).__name__}: {exc}',
+                                    throttle_duration_sec=REJECT_LOG_PERIOD_S)
+
+    def destroy_node(self) -> None:
+        """Save the checkpoint (when there is one to save), then destroy the node."""
+        if (getattr(self, '_filter', None) is not None and not self._shutdown_saved
+                and self._values['checkpoint_file'] and self._dirty):
+            self._shutdown_saved = True
+            if self.save_checkpoint():
+                self.get_logger().info(
+                    f'checkpoint saved at shutdown: {self._values["checkpoint_file"]} '
+                    f'({self.updates} updates, step {self._gate.last_step})')
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -46,11 +46,16 @@ PARAMETERS: dict[str, ParamSpec] = {
         INT, 5, 'shaft points of the eq. 2 whisker likelihood (paper: 5)', (1, 50)),
     'likelihood_floor': ParamSpec(
         FLOAT, 1e-3, 'lower bound of one whisker likelihood', (1e-9, 0.5)),
+    'likelihood_free_as_unknown': ParamSpec(
+        BOOL, True, 'eq. 2 scores a shaft point in a cell mapped free as unknown (0.5), so '
+        'only mapped obstacles in the way of a shaft count against a particle; false = the paper '
+        '(sweeping already-cleared cells scores higher, which pulls the estimate back along '
+        'its own path)'),
     'resampling': ParamSpec(
-        STR, 'multinomial', 'resampling scheme: multinomial (the paper) or low_variance '
+        STR, 'low_variance', 'resampling scheme: multinomial (the paper) or low_variance '
         '(systematic: one draw, N even pointers; keeps more distinct particles)'),
     'resample_threshold': ParamSpec(
-        FLOAT, 1.0, 'resample when the effective sample size is below this fraction of N '
+        FLOAT, 0.5, 'resample when the effective sample size is below this fraction of N '
         '(1 = every step, the paper; gmapping: 0.5; 0 = never)', (0.0, 1.0)),
     'mapping_method': ParamSpec(
         STR, 'blob', 'map fusion method: blob (II-E, eq. 3), geometric (II-F, eq. 4 edges at '
@@ -74,7 +79,8 @@ PARAMETERS: dict[str, ParamSpec] = {
     'blob_log_odds_limit': ParamSpec(
         FLOAT, 5.0, 'clamp of every cell log-odds', (0.1, 20.0)),
     'edge_sigma_r': ParamSpec(
-        FLOAT, 0.25, '[m] radial sd of the eq. 4 edge (paper: 0.25)', (0.01, 2.0)),
+        FLOAT, 0.06, '[m] radial sd of the eq. 4 edge (paper: 0.25, whose edges run past '
+        'the ends of short walls)', (0.01, 2.0)),
     'edge_sigma_theta': ParamSpec(
         FLOAT, math.pi / 12, '[rad] angular sd of the eq. 4 edge about its direction (paper: '
         'pi/12)', (0.01, math.pi)),
@@ -114,6 +120,23 @@ PARAMETERS: dict[str, ParamSpec] = {
         FLOAT, -1.25, '[m] map frame y of the grid corner', (-1000.0, 1000.0), read_only=True),
     'log_every_n': ParamSpec(
         INT, 10, 'log one status line every N updates (0 = never)', (0, 1000000)),
+    'max_step_translation_m': ParamSpec(
+        FLOAT, 0.5, '[m] largest absolute delta_trans of one observation; larger ones are '
+        'rejected as odometry jumps (as is an absolute delta_rot above pi)', (0.001, 100.0)),
+    'checkpoint_file': ParamSpec(
+        STR, '', 'checkpoint file (.npz, docs/checkpoint.md) saved periodically and at '
+        'shutdown ("" = no checkpoints); a live change applies to the next save',
+        allow_empty=True),
+    'checkpoint_period_s': ParamSpec(
+        FLOAT, 10.0, '[s] node-clock time between checkpoint saves (only when the filter '
+        'changed); 0 = only at shutdown', (0.0, 3600.0)),
+    'resume': ParamSpec(
+        BOOL, False, 'at start-up, resume from checkpoint_file if it exists (a corrupt or '
+        'mismatched one is renamed <file>.bad and the mapper starts afresh)', read_only=True),
+    'gap_noise_scale': ParamSpec(
+        FLOAT, 2.0, 'factor on the motion-noise sd of the first observation after a resume, '
+        'whose odometry bridges the observations missed while the mapper was down',
+        (1.0, 100.0)),
 }
 
 
@@ -129,7 +152,8 @@ def filter_params_from(values: dict) -> FilterParams:
         num_particles=values['num_particles'], trans_noise=values['trans_noise'],
         rot_noise=values['rot_noise'], trans_noise_floor=values['trans_noise_floor'],
         rot_noise_floor=values['rot_noise_floor'], segments=values['segments'],
-        likelihood_floor=values['likelihood_floor'], resampling=values['resampling'],
+        likelihood_floor=values['likelihood_floor'],
+        free_as_unknown=values['likelihood_free_as_unknown'], resampling=values['resampling'],
         resample_threshold=values['resample_threshold'])
 
 

@@ -89,7 +89,11 @@ RESAMPLING_METHODS = {'multinomial': multinomial_resample,
 
 @dataclass(frozen=True)
 class FilterParams:
-    """Filter settings; noise values are one standard deviation."""
+    """Filter settings; noise values are one standard deviation.
+
+    The defaults here are the paper's; the mapper's parameter table (mapper_params) sets the
+    project's own, which switch on the improvements measured in docs/results.md.
+    """
 
     num_particles: int = 100
     trans_noise: float = 0.05           # fraction of |delta_trans| (paper: odometry < 5 %)
@@ -102,6 +106,8 @@ class FilterParams:
     segments: int = 5                   # shaft points of eq. 2
     likelihood_floor: float = 1e-3      # lower bound of each whisker's lambda (one bad read
                                         # must not annihilate a particle)
+    free_as_unknown: bool = False       # eq. 2 shaft points in cells mapped free score as
+                                        # unknown (see whisker_log_likelihoods); False = paper
 
     def __post_init__(self) -> None:
         if int(self.num_particles) < 1:
@@ -149,7 +155,7 @@ def sample_motion(poses: np.ndarray, delta_trans: float, delta_rot: float,
 
 def whisker_log_likelihoods(log_odds: np.ndarray, poses: np.ndarray, obs: Observation,
                             grid: GridSpec, segments: int = 5,
-                            floor: float = 1e-3) -> np.ndarray:
+                            floor: float = 1e-3, free_as_unknown: bool = False) -> np.ndarray:
     """log lambda^w (eq. 2) of every particle and whisker, (N, W).
 
     The shaft of length L is sampled at s = L G / S, G = 1..S. A contact at radial distance r
@@ -184,7 +190,10 @@ def whisker_log_likelihoods(log_odds: np.ndarray, poses: np.ndarray, obs: Observ
     particle = np.arange(n)[:, np.newaxis]
     values = log_odds[particle, np.clip(iy, 0, grid.height - 1), np.clip(ix, 0, grid.width - 1)]
     prob = np.where(inside, expit(values.astype(float)), 0.5).reshape(n, sensing.size, segments)
-    log_free = np.log(np.maximum(1.0 - prob, _PROB_TINY))
+    # With free_as_unknown a shaft point in a cell mapped free scores as an unknown one: only
+    # mapped obstacles in a free shaft's way are evidence (see FilterParams.free_as_unknown).
+    shaft_prob = np.maximum(prob, 0.5) if free_as_unknown else prob
+    log_free = np.log(np.maximum(1.0 - shaft_prob, _PROB_TINY))
     loglam = log_free.sum(axis=-1)                                            # no contact
     touching = obs.contact[sensing]
     if touching.any():
@@ -332,7 +341,8 @@ class ParticleFilter:
         p = self._params
         self._poses[:] = sample_motion(self._poses, obs.delta_trans, obs.delta_rot, p, self.rng)
         loglik = whisker_log_likelihoods(self._maps, self._poses, obs, self.grid,
-                                         p.segments, p.likelihood_floor).sum(axis=1)
+                                         p.segments, p.likelihood_floor,
+                                         p.free_as_unknown).sum(axis=1)
         log_w = np.log(np.maximum(self._weights, 1e-300)) + loglik
         log_w -= log_w.max()
         weights = np.exp(log_w)
@@ -361,6 +371,24 @@ class ParticleFilter:
                             max_log_likelihood=float(loglik.max()),
                             unique_parents=unique_parents, log_likelihoods=loglik,
                             resampled=resample)
+
+    def move(self, delta_trans: float, delta_rot: float, noise_scale: float = 1.0) -> None:
+        """Sample the motion model without an observation (no weighting, mapping or step).
+
+        For odometry that no observation carries, e.g. across a gap in the observations;
+        `noise_scale` multiplies every motion-noise sd (> 1 for odometry less trusted).
+        """
+        if not (math.isfinite(delta_trans) and math.isfinite(delta_rot)
+                and math.isfinite(noise_scale) and noise_scale >= 0.0):
+            raise ValueError(f'move({delta_trans}, {delta_rot}, noise_scale={noise_scale}) '
+                             'needs finite values and noise_scale >= 0')
+        p = self._params
+        noisy = replace(p, trans_noise=p.trans_noise * noise_scale,
+                        rot_noise=p.rot_noise * noise_scale,
+                        trans_noise_floor=p.trans_noise_floor * noise_scale,
+                        rot_noise_floor=p.rot_noise_floor * noise_scale)
+        self._poses[:] = sample_motion(self._poses, float(delta_trans), float(delta_rot), noisy,
+                                       self.rng)
 
     def _copy_population(self, parents: np.ndarray) -> None:
         np.take(self._poses, parents, axis=0, out=self._poses_back)

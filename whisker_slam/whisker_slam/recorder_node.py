@@ -5,6 +5,9 @@ publishers, so latched topics (/map, /whisker/info) are received with transient_
 and sensor topics with best effort; the bytes go to ``bag_io.BagWriter`` unchanged, stamped with
 the receive time on the node's clock (sim time under ``use_sim_time``). The bag is closed, and
 readable, when the node is destroyed: SIGINT, SIGTERM and rclpy shutdown all end up there.
+A chunk of the .mcap is finished and flushed every ``chunk_period_s`` (and when it reaches
+``chunk_size_bytes``), so a recorder killed with kill -9 loses at most that much; ``ros2 bag
+reindex`` (create_base.bag_repair) makes the rest readable again.
 """
 
 from __future__ import annotations
@@ -23,8 +26,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -36,7 +37,16 @@ from rclpy.qos import (
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
-from create_base.bag_io import BagError, BagWriteError, BagWriter, make_qos, make_typestore
+from create_base.bag_io import (
+    MAX_CHUNK_SIZE,
+    MIN_CHUNK_SIZE,
+    BagError,
+    BagWriteError,
+    BagWriter,
+    make_qos,
+    make_typestore,
+)
+from create_base.node_main import spin_node
 
 #: Topics never worth recording by default (regular expressions, full match): parameter change
 #: events, and /clock (every message already carries its sim-time receive stamp in the bag).
@@ -172,6 +182,34 @@ class RecorderNode(Node):
             ),
         )
 
+        self.declare_parameter(
+            'chunk_size_bytes', MAX_CHUNK_SIZE,
+            ParameterDescriptor(
+                description='[bytes] uncompressed size at which an MCAP chunk is finished and '
+                            'flushed to disk (at most this much is lost if the recorder is '
+                            'killed)',
+                integer_range=[IntegerRange(from_value=MIN_CHUNK_SIZE, to_value=MAX_CHUNK_SIZE,
+                                            step=1)],
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            'chunk_period_s', 1.0,
+            ParameterDescriptor(
+                description='[s] the open MCAP chunk is finished and flushed at least this '
+                            'often (bounds the data a kill -9 loses); 0 = only by size',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)],
+            ),
+        )
+        self.declare_parameter(
+            'compress_chunks', False,
+            ParameterDescriptor(
+                description='zstd-compress the MCAP chunks (MCAP storage compression, undone '
+                            'by every MCAP reader)',
+                read_only=True,
+            ),
+        )
+
         self._topics = self._string_list('topics')
         self._exclude = []
         for pattern in self._string_list('exclude'):
@@ -185,7 +223,11 @@ class RecorderNode(Node):
         path = Path(output) if output else default_output_path()
 
         self._typestore = make_typestore()
-        self._writer = BagWriter(path, self._typestore)
+        self._writer = BagWriter(
+            path, self._typestore,
+            compress_chunks=bool(self.get_parameter('compress_chunks').value),
+            chunk_size_bytes=int(self.get_parameter('chunk_size_bytes').value),
+        )
         self._recorded: dict[str, _RecordedTopic] = {}
         self._skipped: dict[str, str] = {}
         self._warned_waiting: set[str] = set()
@@ -197,6 +239,8 @@ class RecorderNode(Node):
         )
         self._status_timer = None
         self._set_status_period(float(self.get_parameter('status_period_s').value))
+        self._chunk_timer = None
+        self._set_chunk_period(float(self.get_parameter('chunk_period_s').value))
         what = ', '.join(self._topics) if self._topics else (
             'every topic except ' + ', '.join(p.pattern for p in self._exclude)
             if self._exclude else 'every topic'
@@ -228,6 +272,17 @@ class RecorderNode(Node):
                         )
                 else:
                     updates['topics'] = values
+            elif param.name == 'chunk_period_s':
+                if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+                    return SetParametersResult(
+                        successful=False, reason='chunk_period_s must be a number of seconds'
+                    )
+                value = float(param.value)
+                if not math.isfinite(value) or not 0.0 <= value <= 3600.0:
+                    return SetParametersResult(
+                        successful=False, reason='chunk_period_s must be in [0, 3600] s'
+                    )
+                updates[param.name] = value
             elif param.name in ('discovery_period_s', 'status_period_s'):
                 if param.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
                     return SetParametersResult(
@@ -252,7 +307,26 @@ class RecorderNode(Node):
             )
         if 'status_period_s' in updates:
             self._set_status_period(updates['status_period_s'])
+        if 'chunk_period_s' in updates:
+            self._set_chunk_period(updates['chunk_period_s'])
         return SetParametersResult(successful=True)
+
+    def _set_chunk_period(self, period_s: float) -> None:
+        if self._chunk_timer is not None:
+            self.destroy_timer(self._chunk_timer)
+            self._chunk_timer = None
+        if period_s > 0.0:
+            self._chunk_timer = self.create_timer(period_s, self._flush_chunk)
+
+    def _flush_chunk(self) -> None:
+        """Put the messages received so far on disk (a finished MCAP chunk)."""
+        if self._closed:
+            return
+        try:
+            self._writer.flush()
+        except BagError as err:
+            self.get_logger().error(f'could not flush the bag: {err}',
+                                    throttle_duration_sec=5.0)
 
     def _set_status_period(self, period_s: float) -> None:
         if self._status_timer is not None:
@@ -462,28 +536,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    node = None
-    status = 0
-    try:
-        rclpy.init(args=args)
-        try:
-            node = RecorderNode()
-        except BagError as err:
-            rclpy.logging.get_logger('recorder').fatal(str(err))
-            status = 1
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterException as exc:
-        # A wrong override at start-up (e.g. an integer for a double): say which, exit 1.
-        rclpy.logging.get_logger('recorder').fatal(f'invalid parameter: {exc}')
-        raise SystemExit(1) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    return spin_node(RecorderNode, 'recorder', args, startup_errors=(BagError,))
 
 
 if __name__ == '__main__':

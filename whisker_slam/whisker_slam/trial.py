@@ -20,6 +20,7 @@ import time
 
 from create_base.graph_runner import Graph as ProcessGraph
 from create_base.graph_runner import (
+    default_config_file,
     free_domain_id,
     interrupt_on_sigterm,
     node_env,
@@ -161,6 +162,11 @@ def run_trial(cfg: TrialConfig, nodes: tuple[str, ...] = NODES_START_ORDER) -> d
     env = node_env(cfg.domain_id)
     params = trial_parameters(cfg, run_dir)
     graph = Graph(run_dir, params, env, nodes)
+    if 'mapper' in nodes:
+        # The mapper's start-up values, for map_bag (a bag records no parameters).
+        from whisker_slam.bag_mapping import PARAMETERS_FILE, write_mapper_parameters
+        write_mapper_parameters(run_dir / PARAMETERS_FILE, [
+            default_config_file('whisker_slam', 'mapper'), graph.params_file])
     print(f'trial: {cfg.method} mapping, {cfg.duration_s:.0f} s simulated at up to '
           f'{cfg.real_time_factor:g}x real time, ROS_DOMAIN_ID={cfg.domain_id}, run folder '
           f'{run_dir}', flush=True)
