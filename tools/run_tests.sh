@@ -4,6 +4,24 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+# Two test runs on one machine must never see each other. Each DDS test has its own
+# ROS_DOMAIN_ID and localhost discovery, but the same test in two runs would share its domain, so
+# where it is allowed (root, or unprivileged user namespaces) the whole run goes into a private
+# network namespace (its own loopback) with a private /dev/shm (Fast DDS's shared-memory
+# transport): nothing of another run, or of a graph running on this machine, is reachable.
+# WHISKER_TEST_SHARED_NETWORK=1 runs on the machine's own network instead.
+if [ -z "${WHISKER_TEST_ISOLATED:-}" ] && [ -z "${WHISKER_TEST_SHARED_NETWORK:-}" ]; then
+  isolate=(unshare --net --mount --propagation private)
+  [ "$(id -u)" -eq 0 ] || isolate+=(--map-root-user)
+  if "${isolate[@]}" true 2>/dev/null; then
+    exec "${isolate[@]}" env WHISKER_TEST_ISOLATED=1 bash -c \
+      'mount -t tmpfs -o mode=1777 tmpfs /dev/shm && ip link set lo up && exec "$0" "$@"' \
+      "$0" "$@"
+  fi
+  echo "== no private network namespace here (unshare refused): two test runs on this machine" \
+       "could see each other's nodes of the same test"
+fi
+[ -n "${WHISKER_TEST_ISOLATED:-}" ] && echo "== isolated: private network namespace and /dev/shm"
 # shellcheck disable=SC1091
 source tools/env.sh
 echo "== ruff"

@@ -33,6 +33,7 @@ import yaml
 
 from create_base.geometry import wrap_angle
 from create_base.grid import GridSpec
+from create_base.yaml_errors import describe_yaml_error
 
 __all__ = [
     'ARENA_DIR',
@@ -494,7 +495,7 @@ def load_arena(name_or_path: str) -> Arena:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ArenaError(f'{path}: not valid YAML: {exc}') from exc
+        raise ArenaError(f'{path}: not valid YAML: {describe_yaml_error(exc)}') from exc
     return Arena.from_dict(data, source=path)
 
 

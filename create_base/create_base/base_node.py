@@ -29,11 +29,9 @@ thread: no extra thread, so the node's state changes only in its callbacks.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
@@ -44,6 +42,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 import serial
 from whisker_msgs.msg import Bumper
 
+from create_base.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, Status
 from create_base.geometry import yaw_to_quaternion
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
@@ -191,7 +190,6 @@ class BaseNode(Node):
         sensor_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.odom_pub = self.create_publisher(Odometry, '/odom', sensor_qos)
         self.bumper_pub = self.create_publisher(Bumper, '/bumper', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Twist, '/cmd_vel', self._on_cmd_vel, 10)
         self._odom_msg = Odometry()
         self._odom_msg.header.frame_id = values['odom_frame']
@@ -200,8 +198,9 @@ class BaseNode(Node):
         # Hardware timing runs on the steady clock whatever use_sim_time says.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.poll_timer = self.create_timer(POLL_PERIOD_S, self._on_poll, clock=steady)
-        self.diag_timer = self.create_timer(values['diagnostics_period_s'],
-                                            self._publish_diagnostics, clock=steady)
+        self.diagnostics = DiagnosticsPublisher(
+            self, self.diagnostics_status, name=f'{self.get_name()}: Create base',
+            hardware_id=self.port, period_s=values['diagnostics_period_s'])
         self.get_logger().info(
             f'{self.model.name} (OI v{self.model.oi_version}) on {self.port} at {self.baud} '
             f'baud, {values["oi_mode"]} mode, watchdog {values["cmd_vel_timeout_s"]} s')
@@ -222,8 +221,8 @@ class BaseNode(Node):
         if mode_changed and getattr(self, '_serial', None) is not None:
             self._send(mode_command(candidate['oi_mode']))
             self._last_mode_send = time.monotonic()
-        if period_changed and hasattr(self, 'diag_timer'):
-            self.diag_timer.timer_period_ns = round(candidate['diagnostics_period_s'] * 1e9)
+        if period_changed and hasattr(self, 'diagnostics'):
+            self.diagnostics.timer.timer_period_ns = round(candidate['diagnostics_period_s'] * 1e9)
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ /cmd_vel and safety
@@ -520,33 +519,21 @@ class BaseNode(Node):
             'wheel_command_mm_s': None if self._sent_wheels is None else list(self._sent_wheels),
         }
 
-    def _publish_diagnostics(self) -> None:
-        if not self.context.ok():
-            return
-        try:
-            status = self.status()
-            level, message = DiagnosticStatus.OK, 'streaming'
-            age = status['last_frame_age_s']
-            charge = status['battery_charge_percent']
-            if not status['connected']:
-                level, message = DiagnosticStatus.ERROR, f'serial port {self.port} not open'
-            elif age is None or age > STREAM_TIMEOUT_S:
-                level, message = DiagnosticStatus.WARN, 'no sensor frames'
-            elif charge is not None and charge < 100.0 * LOW_BATTERY_FRACTION:
-                level, message = DiagnosticStatus.WARN, f'battery low ({charge:.0f} %)'
-            elif status['wheel_drop']:
-                level, message = DiagnosticStatus.WARN, 'wheel drop: motion stopped'
-            array = DiagnosticArray()
-            array.header.stamp = self.get_clock().now().to_msg()
-            entry = DiagnosticStatus(level=level, name=f'{self.get_name()}: Create base',
-                                     message=message, hardware_id=self.port)
-            entry.values = [KeyValue(key=k, value=v if isinstance(v, str) else json.dumps(v))
-                            for k, v in status.items()]
-            array.status = [entry]
-            self.diag_pub.publish(array)
-        except Exception as exc:  # noqa: BLE001 - diagnostics must not stop the driver
-            self.get_logger().error(f'diagnostics failed: {type(exc).__name__}: {exc}',
-                                    throttle_duration_sec=5.0)
+    def diagnostics_status(self) -> Status:
+        """ERROR without the port; WARN without frames, on a low battery or a wheel drop."""
+        status = self.status()
+        level, message = OK, 'streaming'
+        age = status['last_frame_age_s']
+        charge = status['battery_charge_percent']
+        if not status['connected']:
+            level, message = ERROR, f'serial port {self.port} not open'
+        elif age is None or age > STREAM_TIMEOUT_S:
+            level, message = WARN, 'no sensor frames'
+        elif charge is not None and charge < 100.0 * LOW_BATTERY_FRACTION:
+            level, message = WARN, f'battery low ({charge:.0f} %)'
+        elif status['wheel_drop']:
+            level, message = WARN, 'wheel drop: motion stopped'
+        return level, message, status
 
     # ------------------------------------------------------------------ shutdown
     def shutdown_robot(self) -> None:

@@ -7,7 +7,9 @@ starts with `checked_values`, which gives the candidate values to apply or raise
 ParameterValueError (wrong type, NaN / inf, out of range, bad list length, empty string), or with
 `check_parameters`, the same answer as a SetParametersResult.
 
-Node support, not a core: it imports rcl_interfaces and rclpy.parameter but creates no node.
+The tables and their checks are plain Python (offline runs and bag mapping read the mapper's
+table without ROS); only `parameter_descriptor`, `declare_parameters` and `check_parameters`
+import rcl_interfaces, when called.
 """
 
 from __future__ import annotations
@@ -16,16 +18,10 @@ from collections.abc import Iterable, Mapping
 import math
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
-from rclpy.parameter import Parameter
-
 if TYPE_CHECKING:
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
     from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
 FLOAT, INT, BOOL, STR, FLOATS, STRS = 'float', 'int', 'bool', 'str', 'floats', 'strs'
 KINDS = (FLOAT, INT, BOOL, STR, FLOATS, STRS)
@@ -65,6 +61,8 @@ def _spec_error(name: str, spec: ParamSpec) -> str | None:
 
 def parameter_descriptor(spec: ParamSpec) -> ParameterDescriptor:
     """Descriptor with the description, read_only and the range of a bounded number."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     if spec.bounds is not None and spec.kind == FLOAT:
         descriptor.floating_point_range = [FloatingPointRange(
@@ -202,6 +200,8 @@ def checked_values(specs: Specs, values: Mapping[str, Any],
 def check_parameters(specs: Specs, params: Iterable[Parameter]) -> SetParametersResult:
     """The common part of an on-set callback: refused (with the reason) if any value of `specs`
     fails `check_value`."""
+    from rcl_interfaces.msg import SetParametersResult
+
     try:
         checked_values(specs, {}, params)
     except ParameterValueError as exc:

@@ -271,3 +271,13 @@ def test_ground_truth_big_arena_fills_border():
     assert np.all(raw[0, :] == 1.0) and np.all(raw[-1, :] == 1.0)
     assert np.all(raw[:, 0] == 1.0) and np.all(raw[:, -1] == 1.0)
     assert raw[1:-1, 1:-1].mean() < 0.2
+
+
+def test_a_yaml_syntax_error_is_one_line_with_its_position(tmp_path: Path):
+    path = write(tmp_path, 'name: broken\nbounds: [0, 0, 1.25\nwall_thickness: 0.05\n')
+    with pytest.raises(ArenaError) as info:
+        load_arena(str(path))
+    message = str(info.value)
+    assert '\n' not in message and '<unicode string>' not in message
+    assert message.startswith(f'{path}: not valid YAML: line 3, column 15: ')
+    assert "expected ',' or ']'" in message

@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from create_base.yaml_errors import describe_yaml_error
+
 __all__ = [
     'DEFAULT_SCALE', 'CalibrationError', 'ChannelMapping', 'OffsetCollector', 'OffsetResult',
     'StrainCalibration', 'load_offsets', 'save_offsets',
@@ -276,7 +278,8 @@ def load_offsets(path: str | Path) -> np.ndarray:
     except OSError as exc:
         raise CalibrationError(f'cannot read calibration file {source}: {exc}') from None
     except yaml.YAMLError as exc:
-        raise CalibrationError(f'calibration file {source} is not valid YAML: {exc}') from None
+        raise CalibrationError(f'calibration file {source} is not valid YAML: '
+                               f'{describe_yaml_error(exc)}') from None
     if not isinstance(doc, dict) or 'offsets_counts' not in doc:
         raise CalibrationError(f'calibration file {source} has no offsets_counts list '
                                f'(format {OFFSETS_FORMAT})')

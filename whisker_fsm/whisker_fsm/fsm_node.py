@@ -24,7 +24,6 @@ import signal
 import time
 
 from builtin_interfaces.msg import Time as TimeMsg
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -36,7 +35,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
-from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -51,6 +49,7 @@ from whisker_msgs.msg import (
     WhiskerStrain,
 )
 
+from create_base.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, Status
 from create_base.geometry import yaw_to_quaternion
 from create_base.node_main import make_events_executor
 from whisker_fsm.fsm import (
@@ -93,7 +92,6 @@ _FSM_PARAMETERS: dict[str, tuple[str, tuple | None]] = {
 }
 _FIELD_NAMES = tuple(f.name for f in fields(FsmParams))
 _ARRAY_FIELDS = ('turn_weights', 'turn_means', 'turn_variances')
-DIAGNOSTICS_PERIOD_S = 1.0      # [s] /diagnostics period, steady clock
 MAX_ODOM_JUMP_M = 0.5           # [m] default of max_odom_jump_m
 
 
@@ -190,9 +188,7 @@ class FsmNode(Node):
         self.create_timer(1.0 / self.get_parameter('tick_rate_hz').value, self._on_tick)
         self.create_timer(1.0 / self.get_parameter('cmd_rate_hz').value, self._on_cmd_timer)
         self.create_timer(10.0, self._report)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics = DiagnosticsPublisher(self, self.diagnostics_status)
         self.get_logger().info('waiting for /whisker/info, /odom and /whisker/strain (STOPPED)')
 
     # ------------------------------------------------------------------ parameters
@@ -457,37 +453,20 @@ class FsmNode(Node):
         })
         return values
 
-    def _diagnostics_level(self) -> tuple[int, str]:
+    def diagnostics_status(self) -> Status:
         """ERROR while stopped for want of strain, WARN after a rejection this period."""
         rejected = self._gate.rejected - self._rejected_at_last_report
         self._rejected_at_last_report = self._gate.rejected
+        values = self.diagnostics_values()
         if self._fsm is None:
-            return DiagnosticStatus.WARN, 'waiting for /whisker/info'
+            return WARN, 'waiting for /whisker/info', values
         stopped = self._fsm.state == FsmState.STOPPED
         if stopped and (self._watchdog_stopped or self._last_valid_strain_at is None):
-            return DiagnosticStatus.ERROR, 'no valid strain: robot stopped'
+            return ERROR, 'no valid strain: robot stopped', values
         message = self._fsm.state.name
         if rejected:
-            return (DiagnosticStatus.WARN,
-                    f'{message}, {rejected} inputs rejected in the last period')
-        return DiagnosticStatus.OK, message
-
-    def _publish_diagnostics(self) -> None:
-        if not self.context.ok():
-            return
-        try:
-            level, message = self._diagnostics_level()
-            status = DiagnosticStatus(level=level, name=self.get_name(), message=message,
-                                      hardware_id='')
-            status.values = [KeyValue(key=k, value=v)
-                             for k, v in self.diagnostics_values().items()]
-            msg = DiagnosticArray()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.status = [status]
-            self._diagnostics_pub.publish(msg)
-        except Exception as exc:  # noqa: BLE001 - diagnostics must not stop the FSM
-            self.get_logger().error(f'diagnostics failed: {type(exc).__name__}: {exc}',
-                                    throttle_duration_sec=5.0)
+            return WARN, f'{message}, {rejected} inputs rejected in the last period', values
+        return OK, message, values
 
     def _on_cmd_timer(self) -> None:
         if self._fsm is not None and self._fsm.state != FsmState.STOPPED:

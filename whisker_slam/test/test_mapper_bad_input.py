@@ -4,7 +4,7 @@ never reaches the filter (the maps and poses stay as they were) and shows on /di
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
 import rclpy
@@ -188,5 +188,52 @@ def test_max_step_translation_is_a_validated_live_parameter(context):
         assert mapper.set_parameters([Parameter('max_step_translation_m', value=1.0)])[0]
         mapper._on_observation(jump)
         assert mapper.updates == 1
+    finally:
+        mapper.destroy_node()
+
+
+def test_bad_files_at_start_are_reported_and_mapping_goes_on(context, tmp_path):
+    """A truncated checkpoint, an arena file with errors and a truncated template file at
+    start: each is one error, shown on the diagnostics, and the mapper maps on."""
+    from whisker_templates.templates import resolve_template_file
+
+    checkpoint = tmp_path / 'mapper.npz'
+    common = [Parameter('num_particles', value=5), Parameter('log_every_n', value=0),
+              Parameter('checkpoint_file', value=str(checkpoint))]
+    first = MapperNode(context=context, parameter_overrides=common)
+    first._on_observation(observation(0))
+    assert first.updates == 1
+    first.destroy_node()                                    # saves the checkpoint
+    checkpoint.write_bytes(checkpoint.read_bytes()[:4000])
+    arena = tmp_path / 'arena.yaml'
+    arena.write_text('name: broken\nbounds: [0, 0, 1.25\n')
+    templates = tmp_path / 'templates.npz'
+    templates.write_bytes(resolve_template_file('').read_bytes()[:2000])
+
+    mapper = MapperNode(context=context, parameter_overrides=[
+        *common, Parameter('resume', value=True),
+        Parameter('ground_truth_arena', value=str(arena)),
+        Parameter('mapping_method', value='template'),
+        Parameter('template_file', value=str(templates))])
+    try:
+        level, message, values = mapper.diagnostics_status()
+        assert level == DiagnosticStatus.WARN and 'template method unavailable' in message
+        assert str(checkpoint) in values['resume_error']
+        assert values['resumed_from'] == '' and mapper.updates == 0
+        assert values['ground_truth'].startswith('unavailable: ')
+        assert str(arena) in values['ground_truth'] and 'line 3' in values['ground_truth']
+        assert values['template_state'].startswith('unavailable: ')
+        assert str(templates) in values['template_state']
+        assert values['mapping_method'] == 'template (unavailable: geometric)'
+
+        mapper._on_observation(observation(0))
+        mapper._on_observation(observation(1))
+        assert mapper.updates == 2
+        log_odds = mapper.particle_filter.log_odds
+        assert np.all(np.isfinite(log_odds)) and np.any(log_odds != 0.0)
+        # A valid arena set live gives the evaluation back and clears its entry.
+        assert mapper.set_parameters(
+            [Parameter('ground_truth_arena', value='paper_1m25')])[0].successful
+        assert mapper.diagnostics_status()[2]['ground_truth'] == 'paper_1m25'
     finally:
         mapper.destroy_node()

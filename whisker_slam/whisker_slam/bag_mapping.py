@@ -34,6 +34,7 @@ import yaml
 from create_base.bag_io import read_bag
 from create_base.grid import GridSpec
 from create_base.node_parameters import check_value, coerce_value, default_values
+from create_base.yaml_errors import describe_yaml_error
 from whisker_slam.evaluation import blank_map_error, map_error, random_map_error
 from whisker_slam.mapper_core import (
     build_filter,
@@ -80,7 +81,8 @@ def read_params_file(path: str | os.PathLike, node: str = 'mapper') -> dict[str,
     except OSError as exc:
         raise ValueError(f'parameter file {path}: cannot read: {exc}') from None
     except yaml.YAMLError as exc:
-        raise ValueError(f'parameter file {path}: not valid YAML: {exc}') from None
+        raise ValueError(f'parameter file {path}: not valid YAML: '
+                         f'{describe_yaml_error(exc)}') from None
     if document is None:
         return {}
     if not isinstance(document, dict):

@@ -31,6 +31,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from create_base.yaml_errors import describe_yaml_error
+
 __all__ = [
     'MAP_MODES',
     'MapFile',
@@ -328,7 +330,7 @@ def load_map(yaml_path: str | os.PathLike) -> MapFile:
     except OSError as exc:
         raise MapFileError(f'{path}: cannot read: {exc}') from None
     except yaml.YAMLError as exc:
-        raise MapFileError(f'{path}: not valid YAML: {exc}') from None
+        raise MapFileError(f'{path}: not valid YAML: {describe_yaml_error(exc)}') from None
     if not isinstance(document, dict):
         raise MapFileError(f'{path}: expected a mapping of map metadata')
     image = _required(document, 'image', path)

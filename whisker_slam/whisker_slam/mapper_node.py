@@ -43,18 +43,17 @@ import math
 from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from whisker_msgs.msg import MapEvaluation, TactileObservation, WhiskerArrayInfo
 
+from create_base.diagnostics import OK, WARN, DiagnosticsPublisher, Status
 from create_base.geometry import pose_to_xy_yaw, yaw_to_quaternion
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
@@ -100,7 +99,6 @@ from whisker_templates.templates import TemplateSet, resolve_template_file
 
 # How many ground-truth poses are kept to match observation stamps (the sim publishes ~50 Hz).
 _GROUND_TRUTH_BUFFER = 500
-DIAGNOSTICS_PERIOD_S = 1.0      # [s] steady clock
 REJECT_LOG_PERIOD_S = 5.0       # [s] at most one rejection line per reason this often
 
 
@@ -123,6 +121,7 @@ class MapperNode(Node):
         self._gate = ObservationGate()
         self._reject_logged: dict[str, float] = {}
         self._resumed_from: str | None = None
+        self.resume_error: str | None = None    # why the last resume started afresh
         self._bridge_pending = False
         self._dirty = True                      # the filter differs from checkpoint_file
         self._checkpoint_timer = None
@@ -134,6 +133,7 @@ class MapperNode(Node):
         self._values = default_values(PARAMETERS)
         self._ground_truth: np.ndarray | None = None
         self._baselines = (math.nan, math.nan)
+        self.ground_truth_error: str | None = None     # why ground_truth_arena did not load
         self._truth_poses: deque[tuple[float, np.ndarray]] = deque(maxlen=_GROUND_TRUTH_BUFFER)
         self._warned_frames: set[str] = set()
         # Template method state: the loaded templates (None until a valid file is loaded), the
@@ -173,7 +173,9 @@ class MapperNode(Node):
             try:
                 self._load_ground_truth(values['ground_truth_arena'])
             except (OSError, ValueError, ImportError) as exc:
-                self.get_logger().error(f'no evaluation: {exc}')
+                self.ground_truth_error = str(exc)
+                self.get_logger().error(f'no evaluation (ground_truth_arena): {exc}; mapping '
+                                        'goes on, a valid ground_truth_arena set live enables it')
 
         map_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -187,9 +189,7 @@ class MapperNode(Node):
         info_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(WhiskerArrayInfo, '/whisker/info', self._on_info, info_qos)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.diagnostics = DiagnosticsPublisher(self, self.diagnostics_status, name='mapper')
         self._set_checkpoint_timer(values['checkpoint_period_s'])
         self._publish_map(self.get_clock().now().to_msg())
         self.get_logger().info(
@@ -222,6 +222,7 @@ class MapperNode(Node):
                 except (OSError, ValueError, ImportError) as exc:
                     return SetParametersResult(successful=False,
                                                reason=f'cannot load arena {arena!r}: {exc}')
+                self.ground_truth_error = None
             self._filter.params = filter_params
             self._filter.mapping_method = mapping_method
             self._commit_templates(templates, candidate)
@@ -523,6 +524,7 @@ class MapperNode(Node):
                 kept = f'the file is kept as {quarantine(path)}'
             except OSError as move_error:
                 kept = f'and it could not be renamed: {move_error}'
+            self.resume_error = f'{exc}; {kept}'
             log.error(f'cannot resume: {exc}; starting afresh, {kept}')
             return
         self.updates = int(extra['updates'])
@@ -609,6 +611,10 @@ class MapperNode(Node):
             template_state = f'unavailable: {self.template_error}'
         else:
             template_state = 'not loaded'
+        if self.ground_truth_error:
+            ground_truth = f'unavailable: {self.ground_truth_error}'
+        else:
+            ground_truth = self._values['ground_truth_arena'] or 'none'
         values = {
             'updates': str(self.updates),
             'last_step': str(self._gate.last_step if self._gate.last_step is not None else ''),
@@ -617,6 +623,7 @@ class MapperNode(Node):
             'template_fallback': str(self.template_fallback).lower(),
             'template_errors': str(self.template_errors),
             'rejected_total': str(self._gate.rejected),
+            'ground_truth': ground_truth,
         }
         values.update({f'rejected_{k}': str(v) for k, v in self._gate.counts.items()})
         values.update({
@@ -627,31 +634,24 @@ class MapperNode(Node):
                                    else f'{1e3 * self._checkpoint_save_s:.1f}'),
             'checkpoint_error': self.checkpoint_error or '',
             'resumed_from': self._resumed_from or '',
+            'resume_error': self.resume_error or '',
         })
         return values
 
-    def _publish_diagnostics(self) -> None:
-        if not self.context.ok():
-            return
-        try:
-            values = self.diagnostics_values()
-            level, message = DiagnosticStatus.OK, f'{self.updates} updates'
-            if self.checkpoint_error:
-                level, message = DiagnosticStatus.WARN, 'checkpoint not saved'
-            elif self.template_fallback:
-                level, message = DiagnosticStatus.WARN, 'template method unavailable: geometric'
-            if self._gate.rejected:
-                message += f', {self._gate.rejected} observations rejected'
-            status = DiagnosticStatus(level=level, name='mapper', message=message,
-                                      hardware_id='')
-            status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-            msg = DiagnosticArray()
-            msg.header.stamp = self.get_clock().now().to_msg()
-            msg.status = [status]
-            self._diagnostics_pub.publish(msg)
-        except Exception as exc:  # noqa: BLE001 - diagnostics must not stop the mapper
-            self.get_logger().error(f'diagnostics failed: {type(exc).__name__}: {exc}',
-                                    throttle_duration_sec=REJECT_LOG_PERIOD_S)
+    def diagnostics_status(self) -> Status:
+        """The 'mapper' status of /diagnostics: WARN names the first problem, values say all."""
+        level, message = OK, f'{self.updates} updates'
+        if self.checkpoint_error:
+            level, message = WARN, 'checkpoint not saved'
+        elif self.template_fallback:
+            level, message = WARN, 'template method unavailable: geometric'
+        elif self.resume_error:
+            level, message = WARN, 'checkpoint unusable: started afresh'
+        elif self.ground_truth_error:
+            level, message = WARN, 'ground truth unavailable: no evaluation'
+        if self._gate.rejected:
+            message += f', {self._gate.rejected} observations rejected'
+        return level, message, self.diagnostics_values()
 
     def destroy_node(self) -> None:
         """Save the checkpoint (when there is one to save), then destroy the node."""

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
@@ -137,8 +138,12 @@ def test_bad_requests_answer_false_with_a_reason(ros, template_file) -> None:
         empty = call(executor, client, num_samples=0, num_channels=8, strain=[])
         assert not empty.success and 'empty' in empty.message
         assert math.isnan(empty.surface_angle)
-        # The node is still serving after all of these.
+        # The node is still serving after all of these, and counted each by its reason.
         assert call(executor, client, window).success
+        level, message, values = node.diagnostics_status()
+        assert (level, message) == (DiagnosticStatus.OK, '1 windows classified')
+        assert {k: v for k, v in values.items() if k.startswith('refused_') and v} == {
+            'refused_channels': 1, 'refused_shape': 2, 'refused_non_finite': 1}
     finally:
         executor.remove_node(node)
         node.destroy_node()
@@ -176,6 +181,35 @@ def test_missing_file_keeps_the_node_alive_until_a_valid_one_is_set(
         too_short = call(executor, client, window)
         assert not too_short.success and 'too short' in too_short.message
         assert not node.set_parameters([Parameter('min_samples', value=0)])[0].successful
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+
+
+def test_truncated_template_file_is_reported_on_diagnostics(ros, template_file,
+                                                            tmp_path) -> None:
+    context, executor, client_node = ros
+    truncated = tmp_path / 'truncated.npz'
+    truncated.write_bytes(template_file.read_bytes()[:300])
+    received: list[DiagnosticArray] = []
+    client_node.create_subscription(DiagnosticArray, '/diagnostics', received.append, 10)
+    node = make_classifier(context, executor, truncated)
+    try:
+        assert node.templates is None
+        assert spin_until(executor, lambda: any(
+            m.status[0].name == 'classifier' for m in received), timeout_s=5.0)
+        status = received[-1].status[0]
+        values = {kv.key: kv.value for kv in status.values}
+        assert status.level == DiagnosticStatus.WARN
+        assert str(truncated) in status.message and values['templates'] == ''
+        # A truncated file set at run time is refused and counted; a good one clears the WARN.
+        assert not node.set_parameters(
+            [Parameter('template_file', value=str(truncated))])[0].successful
+        assert node.set_parameters(
+            [Parameter('template_file', value=str(template_file))])[0].successful
+        level, _, values = node.diagnostics_status()
+        assert level == DiagnosticStatus.OK and values['template_files_refused'] == 1
+        assert values['templates'] == str(template_file) and values['template_problem'] == ''
     finally:
         executor.remove_node(node)
         node.destroy_node()

@@ -16,7 +16,9 @@
 The templates are a `whisker_templates.templates` file (template_file, '' = the installed
 default). A missing or broken file at start is one clear error and the node keeps running,
 answering success = false, until a valid template_file is set; at run time a bad file is refused
-with the reason and the loaded templates stay. The strain rate is /whisker/info's when the
+with the reason and the loaded templates stay. /diagnostics (1 Hz) says which templates are
+loaded or why none are (WARN), and counts the windows classified and refused by reason and the
+template files refused at run time. The strain rate is /whisker/info's when the
 driver publishes one, else the sample_rate_hz parameter.
 """
 
@@ -34,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from whisker_msgs.msg import TactileObservation, WhiskerArrayInfo
 from whisker_msgs.srv import ClassifySurfaceAngle
 
+from create_base.diagnostics import OK, WARN, DiagnosticsPublisher, Status
 from create_base.geometry import yaw_to_quaternion
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
@@ -56,6 +59,9 @@ from whisker_templates.templates import (
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          history=HistoryPolicy.KEEP_LAST,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Why a window was not classified (diagnostics: refused_<reason>).
+REFUSAL_REASONS = ('no_templates', 'shape', 'channels', 'non_finite', 'too_short', 'invalid')
 
 PARAMETERS: dict[str, ParamSpec] = {
     'template_file': ParamSpec(
@@ -83,6 +89,10 @@ class ClassifierNode(Node):
         self.template_problem = 'no template file loaded yet'
         self._info_rate: float | None = None
         self.classified = 0
+        # Windows not classified, by reason (diagnostics: refused_<reason>), and template files
+        # refused at run time.
+        self.refused = dict.fromkeys(REFUSAL_REASONS, 0)
+        self.template_files_refused = 0
         # Registered before declaring so that overrides are validated too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
         declare_parameters(self, PARAMETERS)
@@ -101,6 +111,7 @@ class ClassifierNode(Node):
         self.create_subscription(TactileObservation, '/fsm/observation', self._on_observation,
                                  50)
         self.create_subscription(WhiskerArrayInfo, '/whisker/info', self._on_info, LATCHED_QOS)
+        self.diagnostics = DiagnosticsPublisher(self, self.diagnostics_status)
 
     # ------------------------------------------------------------------ parameters
     def _use(self, templates: TemplateSet, path: Path) -> None:
@@ -126,6 +137,9 @@ class ClassifierNode(Node):
             try:
                 templates = load_templates(path)
             except TemplateFileError as exc:
+                self.template_files_refused += 1
+                self.get_logger().error(f'template_file refused: {exc}; the loaded templates '
+                                        'stay')
                 return SetParametersResult(successful=False, reason=str(exc))
             self._use(templates, path)
         self._values = candidate
@@ -144,29 +158,52 @@ class ClassifierNode(Node):
     # ------------------------------------------------------------------ classification
     def classify(self, strain: np.ndarray, num_samples: int,
                  num_channels: int) -> tuple[Classification | None, str]:
-        """(result, '') or (None, the reason) for a row-major window."""
+        """(result, '') or (None, the reason) for a row-major window; refusals are counted."""
+        result, reason, problem = self._classify(strain, num_samples, num_channels)
+        if result is None:
+            self.refused[reason] += 1
+        else:
+            self.classified += 1
+        return result, problem
+
+    def _classify(self, strain: np.ndarray, num_samples: int,
+                  num_channels: int) -> tuple[Classification | None, str, str]:
         if self.templates is None:
-            return None, f'no templates loaded: {self.template_problem}'
+            return None, 'no_templates', f'no templates loaded: {self.template_problem}'
         if num_samples < 1 or num_channels < 1:
-            return None, f'empty window: {num_samples} samples x {num_channels} channels'
+            return None, 'shape', (f'empty window: {num_samples} samples x {num_channels} '
+                                   'channels')
         if strain.size != num_samples * num_channels:
-            return None, (f'{strain.size} strain values for {num_samples} samples x '
-                          f'{num_channels} channels')
+            return None, 'shape', (f'{strain.size} strain values for {num_samples} samples x '
+                                   f'{num_channels} channels')
         if num_channels != self.templates.num_channels:
-            return None, (f'{num_channels} channels, but the templates have '
-                          f'{self.templates.num_channels}')
+            return None, 'channels', (f'{num_channels} channels, but the templates have '
+                                      f'{self.templates.num_channels}')
         if not np.all(np.isfinite(strain)):
-            return None, 'the strain window contains NaN or infinite values'
+            return None, 'non_finite', 'the strain window contains NaN or infinite values'
         try:
             result = self.templates.classify(strain.reshape(num_samples, num_channels),
                                              self.sample_rate_hz, self._values['min_samples'])
         except ValueError as exc:
-            return None, str(exc)
+            return None, 'invalid', str(exc)
         if result is None:
-            return None, (f'window of {num_samples} samples is too short: fewer than '
-                          f'min_samples = {self._values["min_samples"]} conditioned points')
-        self.classified += 1
-        return result, ''
+            return None, 'too_short', (
+                f'window of {num_samples} samples is too short: fewer than min_samples = '
+                f'{self._values["min_samples"]} conditioned points')
+        return result, '', ''
+
+    def diagnostics_status(self) -> Status:
+        """WARN while no templates are loaded (the reason); counts of windows and refusals."""
+        values = {
+            'templates': str(self.template_path) if self.templates is not None else '',
+            'template_problem': self.template_problem,
+            'template_files_refused': self.template_files_refused,
+            'classified': self.classified,
+            **{f'refused_{k}': v for k, v in self.refused.items()},
+        }
+        if self.templates is None:
+            return WARN, f'no templates: {self.template_problem}', values
+        return OK, f'{self.classified} windows classified', values
 
     def _on_request(self, request: ClassifySurfaceAngle.Request,
                     response: ClassifySurfaceAngle.Response) -> ClassifySurfaceAngle.Response:

@@ -1,0 +1,70 @@
+"""The architecture's first rule, checked: the cores (algorithms, physics, protocol codecs, file
+formats) import no rclpy and no ROS message package, so the same code runs in the nodes and in
+offline runs on a machine without ROS. Nodes and ROS support modules are listed apart."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ('create_base', 'whisker_driver', 'whisker_fsm', 'whisker_slam', 'whisker_templates')
+# Modules that are ROS by design: the nodes, and support for nodes (main, diagnostics, message
+# construction, the trial runner that starts node processes, the rerun view of messages).
+ROS_MODULES = {
+    'create_base': {'base_node', 'sim_base_node', 'node_main', 'diagnostics', 'graph_runner'},
+    'whisker_driver': {'driver_node', 'sim_whiskers_node', 'array_messages'},
+    'whisker_fsm': {'fsm_node'},
+    'whisker_slam': {'mapper_node', 'recorder_node', 'player_node', 'viz_node',
+                     'map_saver_node', 'trial', 'map_bag_cli', 'bag_to_rrd_cli', 'rerun_view'},
+    'whisker_templates': {'classifier_node', 'collect_node', 'collect_sim', 'cli'},
+}
+BLOCKED = ('rclpy', 'rcl_interfaces', 'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
+           'diagnostic_msgs', 'whisker_msgs', 'builtin_interfaces')
+
+PROBE = """
+import importlib, importlib.abc, json, sys
+blocked = set(sys.argv[1].split(','))
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in blocked:
+            raise ImportError(f'core imported {name}')
+sys.meta_path.insert(0, Block())
+failures = {}
+for module in sys.argv[2:]:
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        failures[module] = str(exc)
+print(json.dumps(failures))
+"""
+
+
+def core_modules() -> list[str]:
+    modules = []
+    for package in PACKAGES:
+        for path in sorted((ROOT / package / package).glob('*.py')):
+            name = path.stem
+            if name != '__init__' and name not in ROS_MODULES[package]:
+                modules.append(f'{package}.{name}')
+    return modules
+
+
+def test_the_ros_module_lists_name_existing_modules():
+    for package, names in ROS_MODULES.items():
+        missing = {n for n in names if not (ROOT / package / package / f'{n}.py').exists()}
+        assert not missing, f'{package}: {missing}'
+
+
+def test_no_core_imports_rclpy_or_a_message_package():
+    modules = core_modules()
+    assert len(modules) > 40
+    path = os.pathsep.join(str(ROOT / p) for p in PACKAGES)
+    env = {**os.environ, 'PYTHONPATH': path + os.pathsep + os.environ.get('PYTHONPATH', '')}
+    result = subprocess.run([sys.executable, '-c', PROBE, ','.join(BLOCKED), *modules],
+                            capture_output=True, text=True, env=env, timeout=120, check=True)
+    failures = json.loads(result.stdout.strip().splitlines()[-1])
+    assert failures == {}, failures
