@@ -12,6 +12,7 @@ from collections.abc import Callable, Mapping
 import json
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 __all__ = ['ERROR', 'OK', 'STALE', 'WARN', 'DiagnosticsPublisher', 'Status']
@@ -33,8 +34,6 @@ class DiagnosticsPublisher:
 
     def __init__(self, node: Node, status: Callable[[], Status], *, name: str | None = None,
                  hardware_id: str = '', period_s: float = PERIOD_S) -> None:
-        from rclpy.clock import Clock, ClockType
-
         self._node = node
         self._status = status
         self._name = name or node.get_name()

@@ -156,7 +156,10 @@ def file_parameters(path: str, node_name: str, use_wildcard: bool = True) -> dic
     except OSError as exc:
         raise VerbError(f'Cannot read parameter file {path}: {exc}') from None
     except yaml.YAMLError as exc:
-        raise VerbError(f'Parameter file {path} is not valid YAML: {exc}') from None
+        from create_base.yaml_errors import describe_yaml_error
+
+        raise VerbError(f'Parameter file {path} is not valid YAML: '
+                        f'{describe_yaml_error(exc)}') from None
     if not isinstance(document, dict):
         raise VerbError(f'Parameter file {path} is not a ROS parameter file (no node sections)')
     keys = [k for k in (('/**',) if use_wildcard else ()) + (node_name, node_name.lstrip('/'))

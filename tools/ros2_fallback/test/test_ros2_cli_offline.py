@@ -160,8 +160,9 @@ def test_parameter_files_select_the_node_sections(tmp_path: Path) -> None:
     with pytest.raises(VerbError, match='not a valid ROS parameter file'):
         param.file_parameters(str(path), '/mapper')
     path.write_text('mapper: [\n')
-    with pytest.raises(VerbError, match='not valid YAML'):
+    with pytest.raises(VerbError, match='not valid YAML: line 2, column 1: ') as info:
         param.file_parameters(str(path), '/mapper')
+    assert '\n' not in str(info.value)
 
 
 def test_run_passes_every_remaining_argument() -> None:
