@@ -24,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from whisker_msgs.msg import TactileObservation, WhiskerStrain
 
-from test_graph_trial import late_map
+from test_graph_trial import late_explored_map
 
 DOMAIN_ID = 76
 
@@ -93,7 +93,7 @@ def test_hardware_graph_drives_the_emulated_robot(tmp_path: Path) -> None:
         assert len(observations) >= 4, f'{len(observations)} FSM observations'
         assert all(o.state_name == 'FWD_1' for o in observations), \
             [o.state_name for o in observations]
-        grid = late_map(DOMAIN_ID, timeout_s=10.0)
+        grid = late_explored_map(DOMAIN_ID, procs['mapper'], timeout_s=20.0)
         assert grid is not None and any(v >= 0 for v in grid.data)
     finally:
         rclpy.try_shutdown(context=ctx)

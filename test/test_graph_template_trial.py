@@ -15,10 +15,16 @@ import time
 
 from ament_index_python.packages import get_package_prefix
 
-from test_graph_trial import late_map
+from test_graph_trial import late_explored_map
 
 DOMAIN_ID = 79
 SIM_SECONDS = 90.0
+
+
+def mapper_log_tail(run_dir: Path) -> str:
+    """The end of the mapper's log, so a failure shows what the mapper was doing."""
+    log = run_dir / 'logs' / 'mapper.log'
+    return log.read_text()[-1500:] if log.is_file() else f'(no {log})'
 
 
 def test_template_trial_maps_with_template_edges(tmp_path: Path) -> None:
@@ -35,10 +41,10 @@ def test_template_trial_maps_with_template_edges(tmp_path: Path) -> None:
         while time.monotonic() < deadline and proc.poll() is None and \
                 not (run_dir / 'bag').exists():
             time.sleep(0.5)
-        time.sleep(10.0)
-        grid = late_map(DOMAIN_ID, timeout_s=15.0)
-        assert grid is not None, 'a late subscriber did not get /map'
-        assert any(v >= 0 for v in grid.data), 'the latched map has no explored cell'
+        grid = late_explored_map(DOMAIN_ID, proc, timeout_s=40.0)
+        assert grid is not None, 'a late subscriber did not get /map\n' + mapper_log_tail(run_dir)
+        assert any(v >= 0 for v in grid.data), \
+            'the latched map has no explored cell\n' + mapper_log_tail(run_dir)
         output, _ = proc.communicate(timeout=240.0)
     finally:
         if proc.poll() is None:

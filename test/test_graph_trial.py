@@ -49,6 +49,24 @@ def late_map(domain_id: int, timeout_s: float) -> OccupancyGrid | None:
     return received[0] if received else None
 
 
+def late_explored_map(domain_id: int, proc: subprocess.Popen | None,
+                      timeout_s: float) -> OccupancyGrid | None:
+    """Join late, again and again, until the latched /map has an explored cell.
+
+    Each attempt is a new late subscriber, so every grid returned came through transient_local.
+    How soon the first fused observation reaches /map depends on the machine's load, so the
+    test waits for it (bounded) rather than for a fixed time. Returns the last grid received.
+    """
+    deadline = time.monotonic() + timeout_s
+    grid = None
+    while time.monotonic() < deadline and (proc is None or proc.poll() is None):
+        grid = late_map(domain_id, timeout_s=min(10.0, max(0.5, deadline - time.monotonic())))
+        if grid is not None and any(v >= 0 for v in grid.data):
+            return grid
+        time.sleep(1.0)
+    return grid
+
+
 @pytest.fixture(scope='module')
 def trial_run(tmp_path_factory: pytest.TempPathFactory):
     run_dir = tmp_path_factory.mktemp('graph') / 'run'
@@ -76,9 +94,9 @@ def test_trial_over_dds_maps_and_serves_a_late_subscriber(trial_run) -> None:
     bag_dir = run_dir / 'bag'
     while time.monotonic() < deadline and proc.poll() is None and not bag_dir.exists():
         time.sleep(0.5)
-    time.sleep(15.0)
+    time.sleep(5.0)
     assert proc.poll() is None, proc.stdout.read()
-    grid = late_map(DOMAIN_ID, timeout_s=15.0)
+    grid = late_explored_map(DOMAIN_ID, proc, timeout_s=40.0)
     assert grid is not None, 'a late subscriber did not get /map'
     assert (grid.info.width, grid.info.height) == (50, 50)
     assert abs(grid.info.resolution - 0.05) < 1e-6
