@@ -3,10 +3,12 @@
 sim_base:
   ros__parameters:
     # Arena: a packaged name (paper_1m25 = the paper's 1.25 m arena, open_2m5 = its 2.5 m
-    # simulated arena) or the path of an arena YAML file. Read-only.
+    # simulated arena) or the path of an arena YAML file. A bad file leaves the node idle (no
+    # /clock, no motion, ERROR on /diagnostics) until a valid arena is set; once a simulation
+    # runs it is fixed.
     arena: paper_1m25
     # Start pose [x m, y m, yaw rad] in the map frame; leave empty to use the arena's.
-    # Read-only.
+    # Settable at run time only while idle, like arena.
     start_pose: []
     # Odometry scale error per motion segment (straight line or turn), standard deviation as a
     # fraction of the segment (dimensionless, 0..0.5; the paper: < 5 %, its simulation 2 %).

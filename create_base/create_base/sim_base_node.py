@@ -13,6 +13,10 @@ Pacing: simulated time never runs more than `max_lead_s` ahead of the whisker st
 base driving on while the strain that should stop it is still being computed, which keeps a
 trial's physics the same whatever the machine's speed. If the stream stays silent for
 `pace_timeout_s` of wall time (no whisker simulator running), the clock runs free again.
+
+A bad arena file (or a start pose in a wall) does not stop the node: it stays up idle, with no
+/clock and no motion, says why on one error line and on /diagnostics (ERROR), and starts as
+soon as a valid `arena` or `start_pose` is set. Once a simulation runs, both are fixed.
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from whisker_msgs.msg import Bumper, WhiskerStrain
 
-from create_base.arena import ArenaError, load_arena
+from create_base.arena import Arena, ArenaError, load_arena
+from create_base.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, Status
 from create_base.diff_drive import CreateModel, DiffDriveSim, OdometryIntegrator, OdometryNoise
 from create_base.geometry import yaw_to_quaternion
 
@@ -75,17 +80,19 @@ class SimBaseNode(Node):
         super().__init__('sim_base', **kwargs)
         declared = self._declare_parameters()
         gp = self.get_parameter
-        arena_name = gp('arena').value
-        self.arena = load_arena(arena_name)        # ArenaError names the file and the problem
-        start_param = declared['start_pose']   # get_parameter() raises while it is unset
-        start = None
-        if start_param.type_ != Parameter.Type.NOT_SET and len(start_param.value) > 0:
-            start = np.asarray(start_param.value, dtype=float)
-            if start.shape != (3,) or not np.all(np.isfinite(start)):
-                raise ValueError(f'start_pose must be empty or 3 finite numbers [x, y, yaw], '
-                                 f'got {list(start_param.value)}')
         self.model = CreateModel()
-        self.sim = DiffDriveSim(self.arena, self.model, start)   # refuses a colliding start
+        # The world (arena + start pose). A bad arena file or a start inside a wall leaves the
+        # node up but idle, like an unconfigured nav2 node: no ticks, no /clock, no motion, the
+        # reason on /diagnostics, until a valid arena or start pose is set at run time.
+        self.arena: Arena | None = None
+        self.sim: DiffDriveSim | None = None
+        self.world_error: str | None = None
+        self.worlds_refused = 0
+        start_param = declared['start_pose']   # get_parameter() raises while it is unset
+        self._start_value = (list(start_param.value)
+                             if start_param.type_ != Parameter.Type.NOT_SET else [])
+        self._arena_name = str(gp('arena').value)
+        self._load_world(self._arena_name, self._start_value)
         seed = gp('seed').value
         rng = np.random.default_rng(None if seed < 0 else seed)
         self.noise = OdometryNoise(gp('odom_trans_noise').value, gp('odom_rot_noise').value, rng)
@@ -141,6 +148,15 @@ class SimBaseNode(Node):
         else:
             self.timer = self.create_timer(1.0 / self.tick_rate_hz, self._on_clock_timer)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.diagnostics = DiagnosticsPublisher(self, self.diagnostics_status, name='sim_base')
+        if self.sim is None:
+            self.get_logger().error(
+                f'no simulation: {self.world_error}; idle (no /clock, no motion) until a valid '
+                'arena or start_pose is set (ros2 param set /sim_base arena <name or file>)')
+        else:
+            self._log_world()
+
+    def _log_world(self) -> None:
         x, y, yaw = self.sim.pose
         self.get_logger().info(
             f'arena {self.arena.name!r} ({self.arena.source}), start ({x:.3f}, {y:.3f}, '
@@ -148,17 +164,50 @@ class SimBaseNode(Node):
             + (f'publishing /clock at real-time factor {self.real_time_factor}'
                if self.publish_clock else 'following the node clock'))
 
+    def _load_world(self, arena_name: str, start_value: list[float]) -> str | None:
+        """Load the arena and place the robot: None, or why not (also kept in world_error)."""
+        try:
+            arena = load_arena(arena_name)         # ArenaError names the file and the problem
+            start = None
+            if len(start_value) > 0:
+                start = np.asarray(start_value, dtype=float)
+                if start.shape != (3,) or not np.all(np.isfinite(start)):
+                    raise ValueError(f'start_pose must be empty or 3 finite numbers '
+                                     f'[x, y, yaw], got {list(start_value)}')
+            sim = DiffDriveSim(arena, self.model, start)   # refuses a colliding start
+        except (ArenaError, OSError, ValueError) as exc:
+            self.worlds_refused += 1
+            self.world_error = str(exc)
+            return self.world_error
+        self.arena, self.sim, self.world_error = arena, sim, None
+        return None
+
+    def diagnostics_status(self) -> Status:
+        """The 'sim_base' status of /diagnostics: ERROR while idle without a world."""
+        values = {'arena': self._arena_name, 'ticks': self._ticks,
+                  'tick_errors': self._error_count, 'arena_files_refused': self.worlds_refused,
+                  'sim_time_s': f'{self._sim_ns * 1e-9:.3f}',
+                  'cmd_vel_watchdog': 'stopped' if self._stopped_by_watchdog else 'driving',
+                  'clock': ('free running' if self._free_running else 'paced by '
+                            + (self.pace_topic or 'nothing')) if self.publish_clock
+                  else 'node clock'}
+        if self.sim is None:
+            return ERROR, f'no simulation: {self.world_error}', values
+        if self._error_count:
+            return WARN, f'{self._error_count} simulation ticks failed', values
+        return OK, f'simulating arena {self.arena.name!r}', values
+
     # ------------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> dict[str, Parameter]:
         def desc(text: str, read_only: bool = False, **kw) -> ParameterDescriptor:
             return ParameterDescriptor(description=text, read_only=read_only, **kw)
 
         self.declare_parameter('arena', 'paper_1m25', desc(
-            'arena: a packaged name (paper_1m25, open_2m5) or the path of an arena YAML file',
-            True))
+            'arena: a packaged name (paper_1m25, open_2m5) or the path of an arena YAML file; '
+            'settable at run time only while no simulation runs (after a bad file)'))
         start_pose = self.declare_parameter('start_pose', Parameter.Type.DOUBLE_ARRAY, desc(
-            "start pose [x m, y m, yaw rad] in the map frame; empty or unset = the arena's",
-            True))
+            "start pose [x m, y m, yaw rad] in the map frame; empty or unset = the arena's; "
+            'settable at run time only while no simulation runs'))
         self.declare_parameter('odom_trans_noise', 0.02, desc(
             'odometry translation scale error, standard deviation as a fraction of each '
             'straight or turning segment (dimensionless; paper: < 5 %)',
@@ -216,6 +265,11 @@ class SimBaseNode(Node):
             elif p.name == 'use_sim_time' and p.value and self.publish_clock:
                 self.get_logger().warn('use_sim_time set on the node that publishes /clock; '
                                        'its timer stays on the wall clock')
+        world = {p.name: p for p in params if p.name in ('arena', 'start_pose')}
+        if world:
+            refused = self._set_world(world)
+            if refused:
+                return SetParametersResult(successful=False, reason=refused)
         if 'odom_trans_noise' in updates:
             self.noise.trans_fraction = updates['odom_trans_noise']
         if 'odom_rot_noise' in updates:
@@ -234,6 +288,32 @@ class SimBaseNode(Node):
             else:
                 self.get_logger().warn('real_time_factor has no effect with publish_clock false')
         return SetParametersResult(successful=True)
+
+    def _set_world(self, world: dict[str, Parameter]) -> str | None:
+        """Load a new arena / start pose while idle: None, or why the change is refused."""
+        names = ' and '.join(sorted(world))
+        if self.sim is not None:
+            return (f'{names} cannot change while a simulation runs (arena '
+                    f'{self.arena.name!r}); restart sim_base to change it')
+        arena_name, start_value = self._arena_name, self._start_value
+        if 'arena' in world:
+            if world['arena'].type_ != Parameter.Type.STRING:
+                return f'arena must be a string, got {world["arena"].type_.name}'
+            arena_name = world['arena'].value
+        if 'start_pose' in world:
+            param = world['start_pose']
+            if param.type_ not in (Parameter.Type.DOUBLE_ARRAY, Parameter.Type.NOT_SET):
+                return f'start_pose must be a double array, got {param.type_.name}'
+            start_value = list(param.value) if param.type_ != Parameter.Type.NOT_SET else []
+        reason = self._load_world(arena_name, start_value)
+        if reason is not None:
+            self.get_logger().error(f'{names} refused: {reason}; still idle')
+            return f'{names} refused: {reason}'
+        self._arena_name, self._start_value = arena_name, start_value
+        if self.publish_clock:
+            self._reset_pacing()
+        self._log_world()
+        return None
 
     # ------------------------------------------------------------------------ inputs
     def _on_cmd_vel(self, msg: Twist) -> None:
@@ -319,6 +399,8 @@ class SimBaseNode(Node):
 
     def _on_wall_timer(self) -> None:
         """Run the ticks that are due by the wall clock (1 normally, a few if the timer lags)."""
+        if self.sim is None:
+            return                  # idle: no world, so no time and no motion
         elapsed_s = (self._steady.now().nanoseconds - self._pace_epoch_ns) * 1e-9
         due = int(elapsed_s * self.tick_rate_hz * self.real_time_factor) - self._pace_ticks
         if due > MAX_LAG_S * self.tick_rate_hz * self.real_time_factor:
@@ -339,7 +421,7 @@ class SimBaseNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         last = self._last_tick_ns
         self._last_tick_ns = now_ns
-        if last is None or now_ns <= last:
+        if self.sim is None or last is None or now_ns <= last:
             return          # first tick, paused or jumped back in time: nothing to integrate
         dt = min((now_ns - last) * 1e-9, 1.0)
         self._tick(now_ns, dt)
@@ -442,7 +524,7 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, lambda signum, _frame: stop_requested.append(signum))
         try:
             node = SimBaseNode()
-        except (ArenaError, ValueError, rclpy.exceptions.ParameterException) as exc:
+        except (ValueError, rclpy.exceptions.ParameterException) as exc:
             rclpy.logging.get_logger('sim_base').fatal(f'cannot start: {exc}')
             return 1
         try:

@@ -6,6 +6,7 @@ from collections.abc import Callable
 import math
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -18,7 +19,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from whisker_msgs.msg import Bumper, WhiskerStrain
 
-from create_base.arena import ArenaError
 from create_base.sim_base_node import SimBaseNode
 
 DOMAIN_ID = 11
@@ -213,14 +213,48 @@ def test_invalid_parameters_refused(make):
     assert node.timer.timer_period_ns == round(1e9 / (node.tick_rate_hz * 2.0))
 
 
-def test_bad_arena_and_start_pose_refused(ctx):
-    with pytest.raises(ArenaError, match='no packaged arena'):
-        SimBaseNode(context=ctx, parameter_overrides=[Parameter('arena', value='nowhere')])
-    with pytest.raises(ValueError, match='wall or obstacle'):
-        SimBaseNode(context=ctx, parameter_overrides=[
-            Parameter('start_pose', value=[0.6, 0.0, 0.0])])
-    with pytest.raises(ValueError, match='start_pose'):
-        SimBaseNode(context=ctx, parameter_overrides=[Parameter('start_pose', value=[0.0, 0.0])])
+def test_bad_arena_leaves_the_node_idle_until_a_valid_one_is_set(make, tmp_path):
+    broken = tmp_path / 'broken_arena.yaml'
+    broken.write_text('name: broken\nwalls: [[0, 0], [1\n')
+    h = make(Parameter('arena', value=str(broken)))
+    diagnostics: list[DiagnosticArray] = []
+    h.probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    # Up but idle: no /clock, no poses, no odometry, the reason on /diagnostics.
+    assert h.sim.sim is None
+    assert h.spin_until(lambda: bool(diagnostics), 10.0)
+    h.spin_until(lambda: False, 0.5, h.drive(0.1, 0.0))
+    assert not h.clocks and not h.poses and not h.odoms
+    entry = diagnostics[-1].status[0]
+    assert entry.name == 'sim_base' and entry.level == DiagnosticStatus.ERROR
+    assert str(broken) in entry.message and 'line' in entry.message, entry.message
+    assert {kv.key: kv.value for kv in entry.values}['arena_files_refused'] == '1'
+    # Another bad arena is refused with the reason; the node stays idle.
+    result = h.sim.set_parameters([Parameter('arena', value='nowhere')])[0]
+    assert not result.successful and 'no packaged arena' in result.reason
+    assert h.sim.sim is None and h.sim.worlds_refused == 2
+    # A valid one starts the simulation, and from then on the arena is fixed.
+    assert h.sim.set_parameters([Parameter('arena', value='open_2m5')])[0].successful
+    assert h.sim.arena.name == 'open_2m5'
+    assert h.spin_until(lambda: len(h.clocks) > 5 and len(h.poses) > 5, 10.0)
+    assert h.spin_until(lambda: diagnostics[-1].status[0].level == DiagnosticStatus.OK, 5.0)
+    again = h.sim.set_parameters([Parameter('arena', value='paper_1m25')])[0]
+    assert not again.successful and 'restart' in again.reason
+    assert h.sim.arena.name == 'open_2m5'
+
+
+def test_bad_start_pose_leaves_the_node_idle_until_a_valid_one_is_set(make):
+    h = make(Parameter('start_pose', value=[0.6, 0.0, 0.0]))       # inside the east wall
+    assert h.sim.sim is None and 'wall or obstacle' in h.sim.world_error
+    h.spin_until(lambda: False, 0.3)
+    assert not h.clocks and not h.poses
+    short = h.sim.set_parameters([Parameter('start_pose', value=[0.0, 0.0])])[0]
+    assert not short.successful and 'start_pose' in short.reason
+    assert h.sim.set_parameters([Parameter('start_pose', value=[0.0, 0.1, 0.5])])[0].successful
+    assert h.spin_until(lambda: len(h.poses) > 3, 10.0)
+    assert h.poses[-1].pose.position.y == pytest.approx(0.1)
+
+    malformed = make(Parameter('start_pose', value=[0.0, 0.0]))
+    assert malformed.sim.sim is None and 'start_pose' in malformed.sim.world_error
 
 
 def test_follows_node_clock_without_publishing_clock(make):

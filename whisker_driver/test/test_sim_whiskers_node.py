@@ -1,8 +1,9 @@
-"""sim_whiskers in-process over DDS (domains 21-22): sampling, blocks, info, resets, params."""
+"""sim_whiskers in-process over DDS (domains 21-24): sampling, blocks, info, resets, params."""
 
 import math
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
@@ -218,12 +219,60 @@ def test_bad_geometry_parameters_fall_back_to_the_default_array():
     rclpy.init(context=ctx, domain_id=23)
     try:
         node = SimWhiskersNode(context=ctx, parameter_overrides=[
-            Parameter('base_x', value=[0.1, 0.2]), Parameter('arena', value='no_such_arena')])
+            Parameter('base_x', value=[0.1, 0.2])])
         assert node.geometry.names == ['left_outer', 'left_inner', 'right_inner',
                                        'right_outer']
         assert node.arena_name == 'paper_1m25'
         node.destroy_node()
     finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_bad_arena_leaves_the_node_silent_until_a_valid_one_is_set(tmp_path):
+    broken = tmp_path / 'broken_arena.yaml'
+    broken.write_text('name: broken\nwalls: {\n')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=24)
+    executor = SingleThreadedExecutor(context=ctx)
+    sim = SimWhiskersNode(context=ctx, parameter_overrides=[Parameter('arena', value=str(broken))])
+    probe = rclpy.create_node('sim_whiskers_probe', context=ctx)
+    received: list[WhiskerStrain] = []
+    diagnostics: list[DiagnosticArray] = []
+    probe.create_subscription(WhiskerStrain, '/whisker/strain', received.append, STRAIN_QOS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    probe.pose_pub = probe.create_publisher(PoseStamped, '/ground_truth/pose', POSE_QOS)
+    executor.add_node(sim)
+    executor.add_node(probe)
+    try:
+        assert spin_until(executor, lambda: probe.pose_pub.get_subscription_count() > 0
+                          and bool(diagnostics), timeout=10.0)
+        # Poses arrive, no strain leaves: nothing to touch is not "no contact".
+        stamps = T0_NS + POSE_PERIOD_NS * np.arange(41)
+        for stamp in stamps:
+            probe.pose_pub.publish(pose_msg(int(stamp), 0.0, 0.0, 0.0))
+        assert spin_until(executor, lambda: sim.poses_without_arena == 41)
+        assert not received and sim.blocks_published == 0
+        entry = diagnostics[-1].status[0]
+        assert entry.name == 'sim_whiskers' and entry.level == DiagnosticStatus.ERROR
+        assert str(broken) in entry.message and 'line' in entry.message, entry.message
+        # A missing arena is refused with the reason; a valid one starts the strain stream.
+        refused = sim.set_parameters([Parameter('arena', value='nowhere')])[0]
+        assert not refused.successful and 'no packaged arena' in refused.reason
+        assert sim.arenas_refused == 2 and sim.get_parameter('arena').value == str(broken)
+        assert sim.set_parameters([Parameter('arena', value='paper_1m25'),
+                                   Parameter('noise_std', value=0.0)])[0].successful
+        assert sim._sim.params.noise_std == 0.0
+        later = stamps[-1] + POSE_PERIOD_NS * np.arange(1, 42)
+        stream(executor, sim, probe, received, later, np.zeros(41))
+        assert sim.next_sample_index == 400 and len(received) == 20
+        assert spin_until(executor, lambda: diagnostics[-1].status[0].level == DiagnosticStatus.OK,
+                          timeout=5.0)
+        again = sim.set_parameters([Parameter('arena', value='open_2m5')])[0]
+        assert not again.successful and 'restart' in again.reason
+    finally:
+        executor.shutdown()
+        probe.destroy_node()
+        sim.destroy_node()
         rclpy.try_shutdown(context=ctx)
 
 

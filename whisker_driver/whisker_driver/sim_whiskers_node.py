@@ -10,6 +10,9 @@ Gaps of up to `max_pose_gap` between poses (lost messages) are interpolated over
 warning. A pose stamped earlier than the previous one (sim restart), or after a longer gap,
 resets the simulation state; the stream's sample index keeps counting so that subscribers never
 see a repeated index.
+
+A bad arena file leaves the node up and silent (no strain: the FSM keeps the robot still), with
+the reason on one error line and on /diagnostics (ERROR), until a valid `arena` is set.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from whisker_msgs.msg import WhiskerArrayInfo, WhiskerStrain
 
 from create_base.arena import ArenaError, load_arena
+from create_base.diagnostics import ERROR, OK, DiagnosticsPublisher, Status
 from create_base.geometry import interpolate_poses, pose_to_xy_yaw
 from create_base.node_main import spin_node
 from create_base.node_parameters import (
@@ -53,8 +57,8 @@ _PER_WHISKER = (1, MAX_WHISKERS)   # length of the per-whisker lists
 
 PARAMETERS: dict[str, ParamSpec] = {
     'arena': ParamSpec(
-        STR, 'paper_1m25', 'arena name (create_base/arenas) or path of an arena file',
-        read_only=True),
+        STR, 'paper_1m25', 'arena name (create_base/arenas) or path of an arena file; settable '
+        'at run time only while no arena is loaded (after a bad file)'),
     'sample_rate_hz': ParamSpec(
         FLOAT, 2000.0, '[Hz] whisker sampling rate (paper: 2 kHz)', (10.0, 20000.0),
         read_only=True),
@@ -161,6 +165,10 @@ class SimWhiskersNode(Node):
         super().__init__('sim_whiskers', **kwargs)
         self._values = default_values(PARAMETERS)
         self._sim: WhiskerArraySim | None = None
+        self._declared = False
+        self.arena_error: str | None = None       # why no arena is loaded
+        self.arenas_refused = 0
+        self.poses_without_arena = 0
         self._warned_frames: set[str] = set()
         # Registered before declaring so that overrides are validated too.
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -175,11 +183,6 @@ class SimWhiskersNode(Node):
                       f'{_DEFAULT.names}')
             self.geometry = default_array()
             self.geometry.contact_radius = values['contact_radius']
-        try:
-            arena = load_arena(values['arena'])
-        except (ArenaError, OSError, ValueError) as exc:
-            log.error(f'cannot load arena {values["arena"]!r} ({exc}); using paper_1m25')
-            arena = load_arena('paper_1m25')
         seed = values['seed']
         if seed < 0:
             seed = int(np.random.SeedSequence().entropy % (2 ** 31))
@@ -192,9 +195,13 @@ class SimWhiskersNode(Node):
         except ValueError as exc:
             log.error(f'invalid whisker beam parameters ({exc}); using the paper whisker')
             whisker = TaperedWhisker(length=float(np.max(self.geometry.length)))
-        self._sim = WhiskerArraySim(arena, self.geometry, whisker, sim_params_from(values),
-                                    np.random.default_rng(seed))
-        self.arena_name = arena.name
+        self._whisker = whisker
+        self._rng = np.random.default_rng(seed)
+        self.arena_name = ''
+        self._declared = True
+        # A bad arena file leaves the node up but silent (no strain, so the FSM keeps the robot
+        # still), with the reason on /diagnostics, until a valid arena is set.
+        reason = self._load_arena(values['arena'])
 
         self._rate = values['sample_rate_hz']
         self._block = values['samples_per_message']
@@ -226,9 +233,39 @@ class SimWhiskersNode(Node):
         self._info_pub = self.create_publisher(WhiskerArrayInfo, '/whisker/info', info_qos)
         self.create_subscription(PoseStamped, '/ground_truth/pose', self._on_pose, pose_qos)
         self.publish_info()
+        self.diagnostics = DiagnosticsPublisher(self, self.diagnostics_status,
+                                                name='sim_whiskers')
+        if reason is not None:
+            log.error(f'no strain: {reason}; silent until a valid arena is set '
+                      '(ros2 param set /sim_whiskers arena <name or file>)')
         log.info(f'sim_whiskers: {self._count} whiskers {self.geometry.names} in arena '
-                 f'{self.arena_name!r}, {self._rate:g} Hz in blocks of {self._block} samples, '
-                 f'noise {values["noise_std"]:g} microstrain, seed {seed}')
+                 f'{self.arena_name or "(none)"!r}, {self._rate:g} Hz in blocks of '
+                 f'{self._block} samples, noise {values["noise_std"]:g} microstrain, seed {seed}')
+
+    def _load_arena(self, name: str) -> str | None:
+        """Load an arena and start simulating in it: None, or why not (kept in arena_error)."""
+        try:
+            arena = load_arena(name)
+            self._sim = WhiskerArraySim(arena, self.geometry, self._whisker,
+                                        sim_params_from(self._values), self._rng)
+        except (ArenaError, OSError, ValueError) as exc:
+            self.arenas_refused += 1
+            self.arena_error = f'cannot load arena {name!r}: {exc}'
+            return self.arena_error
+        self.arena_name = arena.name
+        self.arena_error = None
+        return None
+
+    def diagnostics_status(self) -> Status:
+        """The 'sim_whiskers' status of /diagnostics: ERROR while no arena is loaded."""
+        values = {'arena': self._values['arena'], 'blocks_published': self.blocks_published,
+                  'next_sample_index': self.next_sample_index, 'resets': self.resets,
+                  'poses_received': self.poses_received,
+                  'poses_without_arena': self.poses_without_arena,
+                  'arena_files_refused': self.arenas_refused}
+        if self._sim is None:
+            return ERROR, f'no strain: {self.arena_error}', values
+        return OK, f'{self._count} whiskers in arena {self.arena_name!r}', values
 
     # -- parameters ----------------------------------------------------------------------------
 
@@ -238,16 +275,32 @@ class SimWhiskersNode(Node):
             sim_params = sim_params_from(candidate)
         except ValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if self._sim is not None:
-            self._sim.set_params(sim_params)
-            radius_changed = candidate['contact_radius'] != self._values['contact_radius']
-            frame_changed = candidate['base_frame'] != self._values['base_frame']
-            self.geometry.contact_radius = candidate['contact_radius']
-            self._values = candidate
-            if radius_changed or frame_changed:
-                self.publish_info()
+        if not self._declared:
+            self._values = candidate                # overrides, validated while declaring
             return SetParametersResult(successful=True)
+        previous = self._values
+        radius_changed = candidate['contact_radius'] != previous['contact_radius']
+        frame_changed = candidate['base_frame'] != previous['base_frame']
+        if candidate['arena'] != previous['arena']:
+            if self._sim is not None:
+                return SetParametersResult(
+                    successful=False, reason=f'arena cannot change while simulating in '
+                    f'{self.arena_name!r}; restart sim_whiskers to change it')
+            self._values = candidate
+            self.geometry.contact_radius = candidate['contact_radius']
+            reason = self._load_arena(candidate['arena'])
+            if reason is not None:
+                self._values = previous
+                self.geometry.contact_radius = previous['contact_radius']
+                self.get_logger().error(f'arena refused: {reason}; still silent')
+                return SetParametersResult(successful=False, reason=reason)
+            self.get_logger().info(f'arena {self.arena_name!r} loaded: simulating strain')
+        elif self._sim is not None:
+            self._sim.set_params(sim_params)
+        self.geometry.contact_radius = candidate['contact_radius']
         self._values = candidate
+        if radius_changed or frame_changed:
+            self.publish_info()
         return SetParametersResult(successful=True)
 
     # -- outputs -------------------------------------------------------------------------------
@@ -303,6 +356,9 @@ class SimWhiskersNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self.poses_received += 1
+        if self._sim is None:
+            self.poses_without_arena += 1         # no arena: nothing to touch, nothing sent
+            return
         if not self._warn_frame(msg.header.frame_id):
             return
         pose = pose_to_xy_yaw(msg.pose)
