@@ -158,6 +158,10 @@ def test_watchdog_stops_the_robot(make):
     assert h.spin_until(lambda: len(h.poses) > 5, 10.0)
     drive = h.drive(0.0, 0.5)
     assert h.spin_until(lambda: h.sim.sim._pose[2] > 0.2, 10.0, drive)
+    # Commands still in flight on a loaded machine land after the loop: let them arrive (0.1 s
+    # of wall time is 0.4 s of simulated time, so the watchdog has fired by then), and only then
+    # read when the last one came.
+    h.spin_until(lambda: False, 0.1)
     last_cmd = h.sim._last_cmd_ns * 1e-9
     assert h.spin_until(lambda: h.sim_time() > last_cmd + 1.0, 10.0)
     h.spin_until(lambda: False, 0.05)
