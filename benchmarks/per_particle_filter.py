@@ -150,7 +150,8 @@ class PerParticleFilter:
                        obs.delta_rot + sd_rot * noise[1, i])
             loglik = self._log_likelihood(particle, obs, shaft_x, shaft_y)
             log_likelihoods.append(loglik)
-            log_weights.append(math.log(max(particle.weight, _WEIGHT_TINY)) + loglik)
+            log_weights.append(math.log(max(particle.weight, _WEIGHT_TINY))
+                               + loglik / getattr(self.params, 'likelihood_gain', 1.0))
 
         top = max(log_weights)
         unnormalised = [math.exp(lw - top) for lw in log_weights]

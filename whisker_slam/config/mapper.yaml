@@ -17,6 +17,9 @@ mapper:
                                 # unknown: only mapped obstacles count against a particle.
                                 # false = the paper, which rewards re-sweeping cleared cells
                                 # and drags the estimate back along its path (docs/results.md)
+    likelihood_gain: 1.0        # log-likelihoods divided by this before weighting (gmapping's
+                                # ogain); > 1 tempers the overconfident eq. 2 so that the cloud
+                                # keeps several ancestors (docs/long_runs.md); 1 = the paper
     resampling: low_variance    # low_variance (systematic) or multinomial (the paper)
     resample_threshold: 0.5     # resample when N_eff < this x N; 0.5 as gmapping, 1.0 = every
                                 # step (the paper), 0 = never

@@ -68,6 +68,7 @@ def runs(draw):
         segments=draw(st.integers(1, 6)),
         likelihood_floor=draw(st.sampled_from([1e-9, 1e-3, 0.4])),
         free_as_unknown=draw(st.booleans()),
+        likelihood_gain=draw(st.sampled_from([1.0, 3.0, 100.0])),
         resampling=draw(st.sampled_from(['multinomial', 'low_variance'])),
         resample_threshold=draw(st.sampled_from([0.0, 0.5, 1.0])))
     blob = BlobParams(log_odds_limit=draw(st.sampled_from([0.1, 5.0, 20.0])))

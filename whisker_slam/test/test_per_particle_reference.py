@@ -149,3 +149,16 @@ def test_reference_matches_with_an_ess_threshold():
         kept += not got.resampled
         assert_same_state(pf, ref, step)
     assert kept > 0
+
+
+@pytest.mark.skipif('likelihood_gain' not in {f.name for f in dataclasses.fields(FilterParams)},
+                    reason='FilterParams has no likelihood_gain')
+def test_reference_matches_with_a_likelihood_gain():
+    # Tempered weights (gmapping's ogain) carried over between steps.
+    params = FilterParams(num_particles=N, resample_threshold=0.5, likelihood_gain=3.0)
+    pf, ref = filters((0.0, 0.0, 0.3), params)
+    for step, obs in enumerate(SEQUENCE * 3):
+        got = pf.update(obs)
+        want = ref.update(obs)
+        assert want.resampled == got.resampled
+        assert_same_state(pf, ref, step)

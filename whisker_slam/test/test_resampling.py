@@ -1,4 +1,5 @@
-"""Resampling beyond the paper: low-variance resampling and the N_eff threshold (both switches)."""
+"""Resampling beyond the paper: low-variance resampling, the N_eff threshold and the likelihood
+gain (gmapping's ogain), each a switch that gives the paper's behaviour back."""
 
 import math
 
@@ -287,3 +288,38 @@ def test_a_refused_live_change_keeps_the_old_params():
     assert pf.params.resample_threshold == 1.0
     assert FilterParams(resample_threshold=0).resample_threshold == 0
     assert FilterParams(resample_threshold=np.float64(0.5)).resample_threshold == 0.5
+
+
+# ------------------------------------------------------------------ likelihood gain (ogain)
+
+def test_likelihood_gain_tempers_the_weights_by_its_root():
+    # Two particles whose maps put 0.9 and 0.1 in the contact's cell: the weight ratio of one
+    # update is 9 : 1 with gain 1 (the paper) and its g-th root with gain g.
+    occupancy = np.array([0.9, 0.1])
+    plain = marked_filter(occupancy, resample_threshold=0.0)
+    tempered = marked_filter(occupancy, resample_threshold=0.0, likelihood_gain=2.0)
+    plain.update(contact_at_segment_3())
+    tempered.update(contact_at_segment_3())
+    assert plain.weights[0] / plain.weights[1] == pytest.approx(9.0, rel=1e-5)
+    assert tempered.weights[0] / tempered.weights[1] == pytest.approx(3.0, rel=1e-5)
+    assert tempered.effective_sample_size > plain.effective_sample_size
+
+
+def test_likelihood_gain_keeps_more_ancestors_over_repeated_contacts():
+    # 200 particles whose maps disagree on the contact's cell, the same contact 30 times,
+    # resampling when N_eff < N / 2: the tempered filter keeps more distinct ancestors.
+    occupancy = np.linspace(0.05, 0.95, 200)
+    survivors = {}
+    for gain in (1.0, 3.0):
+        pf = marked_filter(occupancy, resampling='low_variance', resample_threshold=0.5,
+                           likelihood_gain=gain)
+        for _ in range(30):
+            pf.update(contact_at_segment_3())
+        survivors[gain] = np.unique(identities(pf)).size
+    assert survivors[3.0] > 1.5 * survivors[1.0], survivors
+
+
+@pytest.mark.parametrize('bad', [0.5, 0.0, -1.0, math.nan, math.inf, True, '3'])
+def test_bad_likelihood_gain_is_refused(bad):
+    with pytest.raises(ValueError, match='likelihood_gain'):
+        FilterParams(likelihood_gain=bad)

@@ -41,12 +41,12 @@ from whisker_slam.offline import LOST_TRACK_M, OfflineConfig, OfflineResult
 #: The variants compared: mapper and FSM parameter overrides (names as in the nodes' tables).
 _PAPER = {'blob_contact_shaft_occupancy': 0.5, 'template_at_abort': False,
           'likelihood_free_as_unknown': False, 'edge_sigma_r': 0.25,
-          'resampling': 'multinomial', 'resample_threshold': 1.0}
+          'resampling': 'multinomial', 'resample_threshold': 1.0, 'likelihood_gain': 1.0}
 #: The live mapper's defaults (mapper_params.PARAMETERS), written out so that the report does
 #: not change when a default does.
 _IMPROVED = {'blob_contact_shaft_occupancy': 0.4, 'template_at_abort': True,
              'likelihood_free_as_unknown': True, 'edge_sigma_r': 0.06,
-             'resampling': 'low_variance', 'resample_threshold': 0.5}
+             'resampling': 'low_variance', 'resample_threshold': 0.5, 'likelihood_gain': 1.0}
 #: The variants compared: mapper and FSM parameter overrides (names as in the nodes' tables).
 #: `paper` and `improved` are the default comparison; the others add one change to `paper`
 #: each, for the ablation (`--variants paper shaft_blob ...`).
@@ -65,6 +65,7 @@ VARIANTS: dict[str, dict[str, dict]] = {
     'ess_half_low_variance': {'mapper': {**_PAPER, 'resample_threshold': 0.5,
                                          'resampling': 'low_variance'}},
     'particles_300': {'mapper': dict(_PAPER), 'num_particles': 300},
+    'likelihood_gain_3': {'mapper': {**_PAPER, 'likelihood_gain': 3.0}},
     # `improved` with 100 particles, the paper's count.
     'improved_100': {'mapper': dict(_IMPROVED)},
 }

@@ -51,6 +51,10 @@ PARAMETERS: dict[str, ParamSpec] = {
         'only mapped obstacles in the way of a shaft count against a particle; false = the paper '
         '(sweeping already-cleared cells scores higher, which pulls the estimate back along '
         'its own path)'),
+    'likelihood_gain': ParamSpec(
+        FLOAT, 1.0, 'particle log-likelihoods are divided by this before weighting (gmapping: '
+        'ogain 3): tempers an overconfident sensor model so the cloud keeps more than one '
+        'ancestor; 1 = the paper', (1.0, 100.0)),
     'resampling': ParamSpec(
         STR, 'low_variance', 'resampling scheme: multinomial (the paper) or low_variance '
         '(systematic: one draw, N even pointers; keeps more distinct particles)'),
@@ -153,7 +157,8 @@ def filter_params_from(values: dict) -> FilterParams:
         rot_noise=values['rot_noise'], trans_noise_floor=values['trans_noise_floor'],
         rot_noise_floor=values['rot_noise_floor'], segments=values['segments'],
         likelihood_floor=values['likelihood_floor'],
-        free_as_unknown=values['likelihood_free_as_unknown'], resampling=values['resampling'],
+        free_as_unknown=values['likelihood_free_as_unknown'],
+        likelihood_gain=values['likelihood_gain'], resampling=values['resampling'],
         resample_threshold=values['resample_threshold'])
 
 

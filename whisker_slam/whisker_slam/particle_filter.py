@@ -108,6 +108,9 @@ class FilterParams:
                                         # must not annihilate a particle)
     free_as_unknown: bool = False       # eq. 2 shaft points in cells mapped free score as
                                         # unknown (see whisker_log_likelihoods); False = paper
+    likelihood_gain: float = 1.0        # log-likelihoods are divided by this before weighting
+                                        # (gmapping's ogain: the shaft points and successive
+                                        # steps are not independent); 1 = the paper
 
     def __post_init__(self) -> None:
         if int(self.num_particles) < 1:
@@ -118,6 +121,10 @@ class FilterParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0, got {value}')
+        gain = self.likelihood_gain
+        if isinstance(gain, bool) or not isinstance(gain, numbers.Real) \
+                or not (math.isfinite(gain) and gain >= 1.0):
+            raise ValueError(f'likelihood_gain must be a finite number >= 1, got {gain!r}')
         if not (0.0 < self.likelihood_floor < 1.0):
             raise ValueError(f'likelihood_floor must be in (0, 1), got {self.likelihood_floor}')
         if not isinstance(self.resampling, str) or self.resampling not in RESAMPLING_METHODS:
@@ -343,7 +350,7 @@ class ParticleFilter:
         loglik = whisker_log_likelihoods(self._maps, self._poses, obs, self.grid,
                                          p.segments, p.likelihood_floor,
                                          p.free_as_unknown).sum(axis=1)
-        log_w = np.log(np.maximum(self._weights, 1e-300)) + loglik
+        log_w = np.log(np.maximum(self._weights, 1e-300)) + loglik / p.likelihood_gain
         log_w -= log_w.max()
         weights = np.exp(log_w)
         weights /= weights.sum()
