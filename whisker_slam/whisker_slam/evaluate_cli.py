@@ -68,6 +68,8 @@ VARIANTS: dict[str, dict[str, dict]] = {
     'likelihood_gain_3': {'mapper': {**_PAPER, 'likelihood_gain': 3.0}},
     # `improved` with 100 particles, the paper's count.
     'improved_100': {'mapper': dict(_IMPROVED)},
+    # The live defaults with tempered likelihoods (docs/long_runs.md).
+    'improved_100_gain_3': {'mapper': {**_IMPROVED, 'likelihood_gain': 3.0}},
 }
 DEFAULT_VARIANTS = ('paper', 'improved')
 
