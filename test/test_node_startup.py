@@ -64,11 +64,15 @@ def test_sim_base_with_a_bad_arena_file_stays_up_idle_and_starts_when_one_is_set
                                 text=True, timeout=60)
         return result.stdout + result.stderr
 
-    try:
-        deadline = time.monotonic() + 30.0
-        while 'no simulation' not in log_path.read_text() and time.monotonic() < deadline:
+    def wait_for_log(text: str, timeout_s: float) -> str:
+        deadline = time.monotonic() + timeout_s
+        while text not in log_path.read_text() and time.monotonic() < deadline:
             assert proc.poll() is None, log_path.read_text()
             time.sleep(0.2)
+        return log_path.read_text()
+
+    try:
+        wait_for_log('no simulation', 30.0)
         time.sleep(1.0)
         assert proc.poll() is None, log_path.read_text()
         first = log_path.read_text()
@@ -78,10 +82,8 @@ def test_sim_base_with_a_bad_arena_file_stays_up_idle_and_starts_when_one_is_set
         assert 'Setting parameter failed' in refused and 'no packaged arena' in refused, refused
         accepted = param_set('open_2m5')
         assert 'Set parameter successful' in accepted, accepted
-        deadline = time.monotonic() + 10.0
-        while "arena 'open_2m5'" not in log_path.read_text() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert "arena 'open_2m5'" in log_path.read_text(), log_path.read_text()
+        started = wait_for_log("arena 'open_2m5'", 10.0)
+        assert "arena 'open_2m5'" in started, started
     finally:
         proc.send_signal(signal.SIGINT)
         try:
