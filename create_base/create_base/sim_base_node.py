@@ -65,6 +65,13 @@ def _sec_nsec(t_ns: int) -> tuple[int, int]:
     return t_ns // 1_000_000_000, t_ns % 1_000_000_000
 
 
+def _same_value(value, current) -> bool:
+    """Whether a parameter value equals the current one (a str, or a list of numbers)."""
+    if isinstance(current, str):
+        return value == current
+    return [float(v) for v in value] == [float(v) for v in current]
+
+
 def _diagonal_covariance(*variances: float) -> list[float]:
     """A row-major 6 x 6 covariance (x, y, z, roll, pitch, yaw) with the given diagonal."""
     cov = [0.0] * 36
@@ -265,7 +272,11 @@ class SimBaseNode(Node):
             elif p.name == 'use_sim_time' and p.value and self.publish_clock:
                 self.get_logger().warn('use_sim_time set on the node that publishes /clock; '
                                        'its timer stays on the wall clock')
-        world = {p.name: p for p in params if p.name in ('arena', 'start_pose')}
+        # Setting the value they already have (e.g. `ros2 param load` of a dump) is no change.
+        current = {'arena': self._arena_name, 'start_pose': self._start_value}
+        world = {p.name: p for p in params if p.name in current
+                 and not (p.type_ != Parameter.Type.NOT_SET and _same_value(p.value,
+                                                                           current[p.name]))}
         if world:
             refused = self._set_world(world)
             if refused:

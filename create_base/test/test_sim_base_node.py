@@ -244,6 +244,9 @@ def test_bad_arena_leaves_the_node_idle_until_a_valid_one_is_set(make, tmp_path)
     again = h.sim.set_parameters([Parameter('arena', value='paper_1m25')])[0]
     assert not again.successful and 'restart' in again.reason
     assert h.sim.arena.name == 'open_2m5'
+    # The value it already has is no change (`ros2 param load` of a dump sets every parameter).
+    assert h.sim.set_parameters([Parameter('arena', value='open_2m5'),
+                                 Parameter('start_pose', value=[])])[0].successful
 
 
 def test_bad_start_pose_leaves_the_node_idle_until_a_valid_one_is_set(make):
