@@ -86,8 +86,12 @@ def test_hardware_graph_drives_the_emulated_robot(tmp_path: Path) -> None:
                 (tmp_path / f'{n}.log').read_text()[-1500:] for n in dead)
         executor.shutdown()
         probe.destroy_node()
-        assert strain, 'no /whisker/strain from the array driver'
-        assert odoms, 'no /odom from the base driver'
+        for f in logs.values():
+            f.flush()
+        tails = ''.join(f'\n--- {n}.log ---\n' + (tmp_path / f'{n}.log').read_text()[-1500:]
+                        for n in ('array_emulator', 'driver', 'fsm', 'base'))
+        assert strain, 'no /whisker/strain from the array driver' + tails
+        assert odoms, 'no /odom from the base driver' + tails
         assert odoms[-1].pose.pose.position.x > 0.03, (
             f'the emulated Create did not move forward: x = {odoms[-1].pose.pose.position.x}')
         assert len(observations) >= 4, f'{len(observations)} FSM observations'

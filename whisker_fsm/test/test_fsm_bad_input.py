@@ -162,10 +162,9 @@ def test_missing_strain_is_an_error_and_the_jump_limit_is_validated():
         assert float(diagnostics.latest()['last_strain_age_s']) > 0.2
 
         # Strain back: moving again, no longer an error.
-        d.t0 = None
-        d.streaming = True
+        d.resume_stream()
         n = len(diagnostics.statuses)
-        graph.spin(3.0, until=lambda: len(diagnostics.statuses) > n
+        graph.spin(5.0, until=lambda: len(diagnostics.statuses) > n
                    and diagnostics.statuses[-1].level != DiagnosticStatus.ERROR)
         assert diagnostics.statuses[-1].level != DiagnosticStatus.ERROR
         assert diagnostics.latest()['state'] != 'STOPPED'

@@ -96,6 +96,11 @@ class Driver(Node):
         self.index += BLOCK
         return msg
 
+    def resume_stream(self) -> None:
+        """Stream again as a restarted driver does: from the clock's now, indices going on."""
+        self.t0 = self.now_s() - self.index / RATE
+        self.streaming = True
+
     def publish_strain(self) -> None:
         """Keep the stream up to the clock: blocks until the last sample is in the past."""
         if not self.streaming:
@@ -220,8 +225,7 @@ def test_bad_and_missing_strain_are_counted_not_fatal(graph):
     n_cmd = len(d.cmd)
     graph.spin(0.3)
     assert len(d.cmd) == n_cmd  # no 20 Hz repeats while stopped
-    d.t0 = None  # restart the stream on the current clock
-    d.streaming = True
+    d.resume_stream()
     graph.spin(1.0, until=lambda: d.transitions[-1].previous_state == FsmTransition.STOPPED)
     assert d.transitions[-1].state_name == 'FWD_1'
 

@@ -153,10 +153,12 @@ def test_hz_reports_the_talker_rate(graph) -> None:
 
 
 def test_hz_window_and_duration(graph) -> None:
-    result = ros2('topic', 'hz', '/chatter', '--window', '5', '--duration', '4.5',
-                  domain_id=DOMAIN)
+    # Three reports end it; the duration only bounds a loaded machine's start-up and discovery.
+    result = ros2('topic', 'hz', '/chatter', '--window', '5', '--max-reports', '3',
+                  '--duration', '30', domain_id=DOMAIN)
     reports = HZ_REPORT.findall(result.stdout)
     assert reports, result.stdout
+    assert len(reports) == 3, result.stdout
     assert all(int(window) <= 5 for *_, window in reports)
     assert int(reports[-1][4]) == 5
     result = ros2('topic', 'hz', '/no_such_topic', '--duration', '2', '--spin-time', '0.3',
