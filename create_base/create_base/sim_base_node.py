@@ -94,7 +94,7 @@ class SimBaseNode(Node):
         self.arena: Arena | None = None
         self.sim: DiffDriveSim | None = None
         self.world_error: str | None = None
-        self.worlds_refused = 0
+        self.worlds_refused = 0         # arena files and start poses refused
         start_param = declared['start_pose']   # get_parameter() raises while it is unset
         self._start_value = (list(start_param.value)
                              if start_param.type_ != Parameter.Type.NOT_SET else [])
@@ -192,7 +192,7 @@ class SimBaseNode(Node):
     def diagnostics_status(self) -> Status:
         """The 'sim_base' status of /diagnostics: ERROR while idle without a world."""
         values = {'arena': self._arena_name, 'ticks': self._ticks,
-                  'tick_errors': self._error_count, 'arena_files_refused': self.worlds_refused,
+                  'tick_errors': self._error_count, 'worlds_refused': self.worlds_refused,
                   'sim_time_s': f'{self._sim_ns * 1e-9:.3f}',
                   'cmd_vel_watchdog': 'stopped' if self._stopped_by_watchdog else 'driving',
                   'clock': ('free running' if self._free_running else 'paced by '

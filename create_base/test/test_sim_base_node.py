@@ -231,7 +231,7 @@ def test_bad_arena_leaves_the_node_idle_until_a_valid_one_is_set(make, tmp_path)
     entry = diagnostics[-1].status[0]
     assert entry.name == 'sim_base' and entry.level == DiagnosticStatus.ERROR
     assert str(broken) in entry.message and 'line' in entry.message, entry.message
-    assert {kv.key: kv.value for kv in entry.values}['arena_files_refused'] == '1'
+    assert {kv.key: kv.value for kv in entry.values}['worlds_refused'] == '1'
     # Another bad arena is refused with the reason; the node stays idle.
     result = h.sim.set_parameters([Parameter('arena', value='nowhere')])[0]
     assert not result.successful and 'no packaged arena' in result.reason
