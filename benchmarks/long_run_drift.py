@@ -21,14 +21,27 @@ from concurrent.futures import ProcessPoolExecutor
 import os
 from pathlib import Path
 import sys
+import time
 
 _ROOT = Path(__file__).resolve().parents[1]
 for _pkg in ('create_base', 'whisker_driver', 'whisker_fsm', 'whisker_slam', 'whisker_templates'):
     if str(_ROOT / _pkg) not in sys.path:
         sys.path.insert(0, str(_ROOT / _pkg))
 
+import numpy as np  # noqa: E402
+
+from create_base.arena import ground_truth_grid  # noqa: E402
+from whisker_fsm.closed_loop import drive  # noqa: E402
+from whisker_fsm.fsm import Observation as FsmObservation  # noqa: E402
 from whisker_slam.evaluate_cli import variant_config  # noqa: E402
-from whisker_slam.offline import run_offline_trial  # noqa: E402
+from whisker_slam.evaluation import map_error  # noqa: E402
+from whisker_slam.mapping import EXPLORED_EPS, expit  # noqa: E402
+from whisker_slam.offline import (  # noqa: E402
+    TrialParts,
+    observation_from_fsm,
+    run_offline_trial,
+    trial_parts,
+)
 
 #: name -> (mapper parameter overrides, particle count) on top of the live defaults.
 MATCHED_NOISE = {'trans_noise': 0.02, 'rot_noise': 0.02}     # the simulated odometry's 2 %
@@ -50,7 +63,7 @@ SETTINGS: dict[str, tuple[dict, int]] = {
 TRUE_POSES = 'true_poses'
 
 
-def map_scores(prob, explored, cfg) -> tuple[float, float, float]:
+def map_scores(prob, explored, parts: TrialParts) -> tuple[float, float, float]:
     """Three scores of one final map (unexplored cells at 0.3 in each):
 
     - eq. 6: against the paper's smoothed ground truth;
@@ -58,60 +71,32 @@ def map_scores(prob, explored, cfg) -> tuple[float, float, float]:
     - eq. 6 of the perfect map of the same explored cells (the 0/1 truth there): what a map
       that is certain and right would score, since eq. 6 charges certainty near walls.
     """
-    import numpy as np
-
-    from create_base.arena import ground_truth_grid, load_arena
-    from whisker_slam import offline
-    from whisker_slam.evaluation import map_error
-
-    arena = load_arena(cfg.arena)
-    grid = offline.grid_spec_from(offline.mapper_values(cfg, list(arena.start_pose)))
-    smooth = ground_truth_grid(arena, grid)
-    binary = ground_truth_grid(arena, grid, smoothed=False)
+    smooth = ground_truth_grid(parts.arena, parts.grid)
+    binary = ground_truth_grid(parts.arena, parts.grid, smoothed=False)
     return (map_error(prob, smooth, explored), map_error(prob, binary, explored),
             map_error(np.where(explored, binary, 0.3), smooth))
 
 
-def true_pose_map(cfg):
+def true_pose_map(cfg, parts: TrialParts):
     """(probabilities, explored) of the map `cfg`'s method makes from the true path."""
-    import numpy as np
-
-    from create_base.arena import load_arena
-    from whisker_slam import offline
-    from whisker_slam.evaluation import EXPLORED_EPS
-
-    arena = load_arena(cfg.arena)
-    robot = offline.RobotSim(arena, odom_trans_noise=cfg.odom_noise,
-                             odom_rot_noise=cfg.odom_noise, seed=cfg.seed)
-    g = robot.geometry
-    geometry = offline.WhiskerGeometry(g.base_x, g.base_y, g.yaw, g.length)
-    fsm = offline.ExplorationFsm(offline.FsmParams(**cfg.fsm), geometry,
-                                 np.random.default_rng(cfg.seed + 2))
-    values = offline.mapper_values(cfg, [float(v) for v in arena.start_pose])
-    grid = offline.grid_spec_from(values)
-    templates = (offline.load_template_file(values['template_file'])
-                 if cfg.method == 'template' else None)
-    method = offline.make_mapping_method(values, templates, robot.sample_rate_hz)
-    log_odds = np.zeros((1, grid.height, grid.width), dtype=np.float32)
-    for tick, events in offline.drive(robot, fsm, cfg.duration_s):
+    log_odds = np.zeros((1, parts.grid.height, parts.grid.width), dtype=np.float32)
+    for tick, events in drive(parts.robot, parts.fsm, cfg.duration_s):
         for event in events:
-            if isinstance(event, offline.FsmObservation):
-                method.fuse(log_odds, np.asarray(tick.pose, dtype=float)[np.newaxis],
-                            offline.observation_from_fsm(event, geometry), grid)
-    lo = log_odds[0].astype(float)
-    return 1.0 / (1.0 + np.exp(-lo)), np.abs(lo) > EXPLORED_EPS
+            if isinstance(event, FsmObservation):
+                parts.method.fuse(log_odds, np.asarray(tick.pose, dtype=float)[np.newaxis],
+                                  observation_from_fsm(event, parts.geometry), parts.grid)
+    return expit(log_odds[0]), np.abs(log_odds[0]) > EXPLORED_EPS
 
 
 def run_one(job: tuple[str, str, int, float]) -> tuple:
     """(setting, method, seed, duration, the three map_scores, pose RMSE, final position
     error, wall s) of one trial."""
-    import time
-
     setting, method, seed, duration = job
     started = time.monotonic()
     if setting == TRUE_POSES:
         cfg = variant_config('improved_100', method=method, seed=seed, duration_s=duration)
-        prob, explored = true_pose_map(cfg)
+        parts = trial_parts(cfg)
+        prob, explored = true_pose_map(cfg, parts)
         rmse = final = 0.0
     else:
         overrides, particles = SETTINGS[setting]
@@ -119,9 +104,10 @@ def run_one(job: tuple[str, str, int, float]) -> tuple:
                              num_particles=particles)
         cfg.mapper.update(overrides)
         r = run_offline_trial(cfg)
+        parts = trial_parts(cfg)           # only its arena and grid, for the scores
         prob, explored, rmse, final = (r.probabilities, r.explored, r.pose_rmse_m,
                                        r.final_pose_error_m)
-    return (setting, method, seed, duration, *map_scores(prob, explored, cfg), rmse, final,
+    return (setting, method, seed, duration, *map_scores(prob, explored, parts), rmse, final,
             time.monotonic() - started)
 
 

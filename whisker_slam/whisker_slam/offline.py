@@ -16,7 +16,8 @@ import time
 
 import numpy as np
 
-from create_base.arena import ground_truth_grid, load_arena
+from create_base.arena import Arena, ground_truth_grid, load_arena
+from create_base.grid import GridSpec
 from create_base.node_parameters import default_values
 from whisker_driver.robot_sim import RobotSim
 from whisker_fsm.closed_loop import drive
@@ -37,6 +38,7 @@ from whisker_slam.mapper_params import (
     load_template_file,
     make_mapping_method,
 )
+from whisker_slam.mapping import MappingMethod
 from whisker_slam.observation import Observation
 from whisker_slam.particle_filter import ParticleFilter
 
@@ -45,7 +47,9 @@ __all__ = [
     'OfflineConfig',
     'OfflineResult',
     'observation_from_fsm',
+    'TrialParts',
     'run_offline_trial',
+    'trial_parts',
 ]
 
 #: Tracking counts as lost when the final position error exceeds this [m] (4 grid cells).
@@ -128,23 +132,44 @@ def mapper_values(cfg: OfflineConfig, start: list[float]) -> dict:
     return values
 
 
-def run_offline_trial(cfg: OfflineConfig) -> OfflineResult:
-    """Run one trial; ValueError for an unusable configuration."""
-    started = time.monotonic()
+@dataclass
+class TrialParts:
+    """What one trial runs on, built from its configuration as the trial runner builds it."""
+
+    arena: Arena
+    robot: RobotSim
+    geometry: WhiskerGeometry
+    fsm: ExplorationFsm
+    values: dict                        # the mapper's parameter values
+    grid: GridSpec
+    method: MappingMethod               # a fresh instance: it keeps state between fusions
+
+
+def trial_parts(cfg: OfflineConfig) -> TrialParts:
+    """The simulated robot, FSM and mapping method of `cfg`; ValueError if unusable."""
     arena = load_arena(cfg.arena)
-    start = [float(v) for v in arena.start_pose]
     robot = RobotSim(arena, odom_trans_noise=cfg.odom_noise, odom_rot_noise=cfg.odom_noise,
                      seed=cfg.seed)
     g = robot.geometry
     geometry = WhiskerGeometry(g.base_x, g.base_y, g.yaw, g.length)
     fsm = ExplorationFsm(FsmParams(**cfg.fsm), geometry, np.random.default_rng(cfg.seed + 2))
-    values = mapper_values(cfg, start)
+    values = mapper_values(cfg, [float(v) for v in arena.start_pose])
     templates = load_template_file(values['template_file']) if cfg.method == 'template' \
         else None
-    grid = grid_spec_from(values)
     method = make_mapping_method(values, templates, robot.sample_rate_hz)
+    return TrialParts(arena, robot, geometry, fsm, values, grid_spec_from(values), method)
+
+
+def run_offline_trial(cfg: OfflineConfig) -> OfflineResult:
+    """Run one trial; ValueError for an unusable configuration."""
+    started = time.monotonic()
+    parts = trial_parts(cfg)
+    arena, robot, geometry, fsm, values, grid, method = (
+        parts.arena, parts.robot, parts.geometry, parts.fsm, parts.values, parts.grid,
+        parts.method)
     pf = ParticleFilter(filter_params_from(values), grid, method,
-                        np.random.default_rng(values['seed']), initial_pose=start)
+                        np.random.default_rng(values['seed']),
+                        initial_pose=[float(v) for v in arena.start_pose])
     counts = dict.fromkeys(EDGE_COUNT_NAMES.values(), 0)
     times, errors, headings = [], [], []
     for tick, events in drive(robot, fsm, cfg.duration_s):
